@@ -1,0 +1,330 @@
+//! The plant: the true model integrated by RK4 at a fixed step, with rotor limits.
+
+use thiserror::Error;
+
+use crate::disturbance::Disturbance;
+use crate::mixer::Mixer;
+use crate::model::{Model, gyro_speed};
+use crate::params::{ParamError, Params};
+use crate::state::{self, Inputs, RotorSpeeds, State};
+
+/// How a plant is set up beyond its physical parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantOptions {
+    /// Integration step (s). Default 1 ms.
+    pub dt: f64,
+    /// State at t = 0. Default: at rest at the origin.
+    pub initial: State,
+    pub disturbance: Disturbance,
+}
+
+impl Default for PlantOptions {
+    fn default() -> Self {
+        Self { dt: 1e-3, initial: [0.0; 12], disturbance: Disturbance::default() }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PlantError {
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    #[error("the integration step must be finite and > 0 s, got {0}")]
+    BadStep(f64),
+    #[error("the initial state `{name}` is not finite: {value}")]
+    BadInitialState { name: &'static str, value: f64 },
+}
+
+/// A rotor command the plant will not apply (it keeps the previous one).
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+#[error("rotor command refused: rotor {rotor} speed {value} rad/s is not finite")]
+pub struct BadRotorCommand {
+    pub rotor: usize,
+    pub value: f64,
+}
+
+/// The simulated quadrotor. Every method is allocation-free.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    params: Params,
+    model: Model,
+    mixer: Mixer,
+    disturbance: Disturbance,
+    dt: f64,
+    step: u64,
+    state: State,
+    omega: RotorSpeeds,
+    inputs: Inputs,
+}
+
+impl Plant {
+    /// A plant with the nominal `params` (rotor limits, mixer) and the mass and inertia errors
+    /// of `opts.disturbance`. The rotors start at rest.
+    pub fn new(params: Params, opts: PlantOptions) -> Result<Self, PlantError> {
+        params.validate()?;
+        opts.disturbance.validate()?;
+        if !(opts.dt.is_finite() && opts.dt > 0.0) {
+            return Err(PlantError::BadStep(opts.dt));
+        }
+        if let Some(i) = opts.initial.iter().position(|v| !v.is_finite()) {
+            return Err(PlantError::BadInitialState {
+                name: state::STATE_NAMES[i],
+                value: opts.initial[i],
+            });
+        }
+        Ok(Self {
+            params,
+            model: Model::with_errors(&params, &opts.disturbance),
+            mixer: Mixer::new(&params),
+            disturbance: opts.disturbance,
+            dt: opts.dt,
+            step: 0,
+            state: opts.initial,
+            omega: [0.0; 4],
+            inputs: [0.0; 4],
+        })
+    }
+
+    /// Sets the rotor speeds applied from now on. Each is clamped to `[0, Ω_max]` as a real motor
+    /// saturates; the body gets the thrust and moments of the clamped speeds. Returns whether any
+    /// was clamped. A non-finite speed is refused and the previous command stays.
+    pub fn set_rotor_command(&mut self, cmd: RotorSpeeds) -> Result<bool, BadRotorCommand> {
+        if let Some(rotor) = cmd.iter().position(|v| !v.is_finite()) {
+            return Err(BadRotorCommand { rotor: rotor + 1, value: cmd[rotor] });
+        }
+        let mut clamped = false;
+        let max = self.params.omega_max;
+        self.omega = cmd.map(|o| {
+            let c = o.clamp(0.0, max);
+            clamped |= c != o;
+            c
+        });
+        self.inputs = self.mixer.forward(&self.omega);
+        Ok(clamped)
+    }
+
+    /// Advances one RK4 step of `dt` with the rotor speeds held.
+    #[inline]
+    pub fn step(&mut self) {
+        let h = self.dt;
+        let og = gyro_speed(&self.omega);
+        // The force is held over the step like the rotor speeds, so a force switched on at a step
+        // boundary is integrated exactly.
+        let f = self.disturbance.force_at(self.time());
+        let (u, m, x) = (&self.inputs, &self.model, &self.state);
+        let k1 = m.derivative(x, u, og, &f);
+        let k2 = m.derivative(&axpy(x, 0.5 * h, &k1), u, og, &f);
+        let k3 = m.derivative(&axpy(x, 0.5 * h, &k2), u, og, &f);
+        let k4 = m.derivative(&axpy(x, h, &k3), u, og, &f);
+        let w = h / 6.0;
+        for i in 0..12 {
+            self.state[i] += w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        self.step += 1;
+    }
+
+    /// Simulated time of the current state, `steps · dt`.
+    #[inline]
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.dt
+    }
+
+    /// Integration steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    #[inline]
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The rotor speeds acting on the body (after clamping).
+    #[inline]
+    pub fn rotor_speeds(&self) -> &RotorSpeeds {
+        &self.omega
+    }
+
+    /// Thrust and moments acting on the body, from the applied rotor speeds.
+    #[inline]
+    pub fn inputs(&self) -> &Inputs {
+        &self.inputs
+    }
+
+    /// The nominal parameters (what the controller is told).
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// True once the state has left any physical range (non-finite, or beyond 1 km, 1 km/s,
+    /// 1000 rad/s): the simulation has blown up.
+    pub fn has_diverged(&self) -> bool {
+        use state::*;
+        let s = &self.state;
+        !s.iter().all(|v| v.is_finite())
+            || s[X].abs().max(s[Y].abs()).max(s[Z].abs()) > 1e3
+            || s[VX].abs().max(s[VY].abs()).max(s[VZ].abs()) > 1e3
+            || s[DPHI].abs().max(s[DTHETA].abs()).max(s[DPSI].abs()) > 1e3
+    }
+}
+
+#[inline]
+fn axpy(x: &State, a: f64, k: &State) -> State {
+    let mut out = *x;
+    for i in 0..12 {
+        out[i] += a * k[i];
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::state::*;
+
+    fn hovering_plant(params: Params, opts: PlantOptions) -> Plant {
+        let mut p = Plant::new(params, opts).unwrap();
+        p.set_rotor_command([params.hover_rotor_speed(); 4]).unwrap();
+        p
+    }
+
+    /// Flies 0.5 s with `delta` (rad²/s²) added to the squared hover speed of each rotor.
+    fn fly_with(delta: [f64; 4]) -> State {
+        let params = Params::default();
+        let mut p = Plant::new(params, PlantOptions::default()).unwrap();
+        let h2 = params.hover_rotor_speed().powi(2);
+        p.set_rotor_command(delta.map(|d| (h2 + d).sqrt())).unwrap();
+        for _ in 0..500 {
+            p.step();
+        }
+        *p.state()
+    }
+
+    #[test]
+    fn hover_is_an_equilibrium() {
+        let params = Params::default();
+        let mut p = hovering_plant(params, PlantOptions::default());
+        for _ in 0..10_000 {
+            p.step();
+        }
+        for (i, v) in p.state().iter().enumerate() {
+            assert!(v.abs() < 1e-9, "{} drifted to {v}", STATE_NAMES[i]);
+        }
+        assert!((p.inputs()[0] - params.m * params.g).abs() < 1e-12);
+    }
+
+    #[test]
+    fn more_thrust_on_all_rotors_climbs() {
+        let s = fly_with([2000.0; 4]);
+        assert!(s[Z] > 0.01 && s[VZ] > 0.0);
+        assert!(s[X].abs() < 1e-12 && s[Y].abs() < 1e-12 && s[PHI].abs() < 1e-12);
+    }
+
+    #[test]
+    fn rotor_four_faster_than_two_rolls_positive_and_drifts_to_negative_y() {
+        // U2 = l·b·(Ω4² − Ω2²) > 0: positive roll, which tilts the thrust toward −y (ERRATA 18).
+        let s = fly_with([0.0, -800.0, 0.0, 800.0]);
+        assert!(s[PHI] > 0.0 && s[DPHI] > 0.0);
+        assert!(s[Y] < 0.0 && s[VY] < 0.0);
+        assert!(s[THETA].abs() < 1e-12 && s[X].abs() < 1e-12);
+    }
+
+    #[test]
+    fn rotor_three_faster_than_one_pitches_positive_and_drifts_to_positive_x() {
+        // U3 = l·b·(Ω3² − Ω1²) > 0: positive pitch, thrust toward +x (ERRATA 5, 17).
+        let s = fly_with([-800.0, 0.0, 800.0, 0.0]);
+        assert!(s[THETA] > 0.0 && s[DTHETA] > 0.0);
+        assert!(s[X] > 0.0 && s[VX] > 0.0);
+        assert!(s[PHI].abs() < 1e-12 && s[Y].abs() < 1e-12);
+    }
+
+    #[test]
+    fn rotors_two_and_four_faster_yaw_positive() {
+        // Rotors 1 and 3 spin about +z_body, so their drag turns the body about −z:
+        // U4 = d·(−Ω1² + Ω2² − Ω3² + Ω4²) > 0 yaws positive.
+        let s = fly_with([-800.0, 800.0, -800.0, 800.0]);
+        assert!(s[PSI] > 0.0 && s[DPSI] > 0.0);
+        assert!(s[X].abs() < 1e-12 && s[Y].abs() < 1e-12 && s[PHI].abs() < 1e-12);
+    }
+
+    #[test]
+    fn gyroscopic_coupling_is_skew_and_does_no_work() {
+        // With J_TP > 0 and a net rotor speed, a roll rate produces pitch acceleration and a
+        // pitch rate the opposite roll acceleration (ERRATA 9): Ix·φ̇·φ̈ + Iy·θ̇·θ̈ = 0.
+        let params = Params { j_tp: 6e-5, ..Params::default() };
+        let m = Model::new(&params);
+        let mut x = [0.0; 12];
+        x[DPHI] = 0.3;
+        x[DTHETA] = -0.2;
+        let dx = m.derivative(&x, &[params.m * params.g, 0.0, 0.0, 0.0], 40.0, &[0.0; 3]);
+        assert!(dx[DPHI] != 0.0 && dx[DTHETA] != 0.0);
+        let power = params.ix * x[DPHI] * dx[DPHI] + params.iy * x[DTHETA] * dx[DTHETA];
+        assert!(power.abs() < 1e-15, "gyroscopic power {power}");
+    }
+
+    #[test]
+    fn rotor_speeds_are_clamped_and_the_body_gets_the_clamped_thrust() {
+        let params = Params::default();
+        let mut p = Plant::new(params, PlantOptions::default()).unwrap();
+        assert!(p.set_rotor_command([1000.0, -5.0, 100.0, 100.0]).unwrap());
+        assert_eq!(p.rotor_speeds(), &[params.omega_max, 0.0, 100.0, 100.0]);
+        let expect = Mixer::new(&params).forward(&[params.omega_max, 0.0, 100.0, 100.0]);
+        assert_eq!(p.inputs(), &expect);
+        assert!(!p.set_rotor_command([10.0; 4]).unwrap());
+    }
+
+    #[test]
+    fn a_non_finite_command_is_refused_and_the_previous_one_stays() {
+        let params = Params::default();
+        let mut p = hovering_plant(params, PlantOptions::default());
+        let err = p.set_rotor_command([1.0, f64::NAN, 1.0, 1.0]).unwrap_err();
+        assert_eq!(err.rotor, 2);
+        assert_eq!(p.rotor_speeds(), &[params.hover_rotor_speed(); 4]);
+    }
+
+    #[test]
+    fn an_external_force_acts_from_t0_only() {
+        let params = Params::default();
+        let disturbance = Disturbance { force: [0.5, 0.0, 0.0], force_t0: 0.2, ..Default::default() };
+        let mut p = hovering_plant(params, PlantOptions { disturbance, ..Default::default() });
+        for _ in 0..200 {
+            p.step();
+        }
+        assert_eq!(p.state()[X], 0.0);
+        for _ in 0..200 {
+            p.step();
+        }
+        // x = F/(2m)·t² after t0: 0.25·0.04 = 0.01 m.
+        assert!((p.state()[X] - 0.01).abs() < 1e-6, "{}", p.state()[X]);
+    }
+
+    #[test]
+    fn a_heavier_plant_sinks_at_the_nominal_hover_speed() {
+        let params = Params::default();
+        let disturbance = Disturbance { mass_scale: 1.2, ..Default::default() };
+        let mut p = hovering_plant(params, PlantOptions { disturbance, ..Default::default() });
+        for _ in 0..100 {
+            p.step();
+        }
+        assert!(p.state()[VZ] < 0.0);
+    }
+
+    #[test]
+    fn rk4_matches_the_closed_form_of_constant_acceleration() {
+        let params = Params::default();
+        let mut p = Plant::new(params, PlantOptions::default()).unwrap();
+        p.set_rotor_command([0.0; 4]).unwrap();
+        for _ in 0..1000 {
+            p.step();
+        }
+        assert!((p.state()[Z] + 0.5 * params.g).abs() < 1e-9);
+        assert!((p.time() - 1.0).abs() < 1e-12);
+    }
+}
