@@ -8,7 +8,9 @@ fn plant_step(c: &mut Criterion) {
     let params = Params::default();
     let mut plant = Plant::new(params, PlantOptions::default()).unwrap();
     let h = params.hover_rotor_speed();
-    plant.set_rotor_command([h + 1.0, h - 1.0, h + 0.5, h - 0.5]).unwrap();
+    plant
+        .set_rotor_command([h + 1.0, h - 1.0, h + 0.5, h - 0.5])
+        .unwrap();
     c.bench_function("plant_step_rk4", |b| {
         b.iter(|| {
             plant.step();
@@ -21,7 +23,9 @@ fn plant_step(c: &mut Criterion) {
         b.iter(|| black_box(mixer.rotor_speeds(black_box(&u), params.omega_max)))
     });
     let w = [h * h; 4];
-    c.bench_function("mixer_forward", |b| b.iter(|| black_box(mixer.forward_squared(black_box(&w)))));
+    c.bench_function("mixer_forward", |b| {
+        b.iter(|| black_box(mixer.forward_squared(black_box(&w))))
+    });
 }
 
 criterion_group!(benches, plant_step);

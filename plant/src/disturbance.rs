@@ -20,7 +20,12 @@ pub struct Disturbance {
 
 impl Default for Disturbance {
     fn default() -> Self {
-        Self { force: [0.0; 3], force_t0: 0.0, mass_scale: 1.0, inertia_scale: [1.0; 3] }
+        Self {
+            force: [0.0; 3],
+            force_t0: 0.0,
+            mass_scale: 1.0,
+            inertia_scale: [1.0; 3],
+        }
     }
 }
 
@@ -28,7 +33,11 @@ impl Disturbance {
     /// The external force acting at time `t`.
     #[inline]
     pub fn force_at(&self, t: f64) -> [f64; 3] {
-        if t >= self.force_t0 { self.force } else { [0.0; 3] }
+        if t >= self.force_t0 {
+            self.force
+        } else {
+            [0.0; 3]
+        }
     }
 
     pub fn validate(&self) -> Result<(), ParamError> {

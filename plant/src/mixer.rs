@@ -14,7 +14,11 @@ pub struct Mixer {
 
 impl Mixer {
     pub fn new(params: &Params) -> Self {
-        Self { b: params.b, lb: params.l * params.b, d: params.d }
+        Self {
+            b: params.b,
+            lb: params.l * params.b,
+            d: params.d,
+        }
     }
 
     /// Thrust and moments produced by rotors turning at `omega` (rad/s).
@@ -100,7 +104,8 @@ mod tests {
     #[test]
     fn hover_thrust_needs_the_papers_hover_speed_on_every_rotor() {
         let p = Params::default();
-        let (omega, clamped) = Mixer::new(&p).rotor_speeds(&[p.m * p.g, 0.0, 0.0, 0.0], p.omega_max);
+        let (omega, clamped) =
+            Mixer::new(&p).rotor_speeds(&[p.m * p.g, 0.0, 0.0, 0.0], p.omega_max);
         assert!(!clamped);
         for o in omega {
             assert!((o - p.hover_rotor_speed()).abs() < 1e-9);

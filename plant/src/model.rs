@@ -42,7 +42,11 @@ impl Model {
 
     fn scaled(p: &Params, mass_scale: f64, inertia_scale: [f64; 3]) -> Self {
         let m = p.m * mass_scale;
-        let (ix, iy, iz) = (p.ix * inertia_scale[0], p.iy * inertia_scale[1], p.iz * inertia_scale[2]);
+        let (ix, iy, iz) = (
+            p.ix * inertia_scale[0],
+            p.iy * inertia_scale[1],
+            p.iz * inertia_scale[2],
+        );
         Self {
             m,
             inv_m: 1.0 / m,

@@ -92,7 +92,10 @@ pub(crate) fn check_finite(key: &str, value: f64) -> Result<(), ParamError> {
     if value.is_finite() {
         Ok(())
     } else {
-        Err(ParamError::NotFinite { key: key.to_owned(), value })
+        Err(ParamError::NotFinite {
+            key: key.to_owned(),
+            value,
+        })
     }
 }
 
@@ -102,7 +105,10 @@ pub fn check_positive(key: &str, value: f64) -> Result<(), ParamError> {
     if value > 0.0 {
         Ok(())
     } else {
-        Err(ParamError::NotPositive { key: key.to_owned(), value })
+        Err(ParamError::NotPositive {
+            key: key.to_owned(),
+            value,
+        })
     }
 }
 
@@ -112,7 +118,10 @@ pub fn check_non_negative(key: &str, value: f64) -> Result<(), ParamError> {
     if value >= 0.0 {
         Ok(())
     } else {
-        Err(ParamError::Negative { key: key.to_owned(), value })
+        Err(ParamError::Negative {
+            key: key.to_owned(),
+            value,
+        })
     }
 }
 
@@ -172,13 +181,55 @@ mod tests {
     #[test]
     fn non_physical_values_are_refused_with_the_key_named() {
         for (cfg, key) in [
-            (PlantConfig { m: Some(0.0), ..Default::default() }, "plant.m"),
-            (PlantConfig { m: Some(-1.0), ..Default::default() }, "plant.m"),
-            (PlantConfig { iy: Some(-8e-3), ..Default::default() }, "plant.iy"),
-            (PlantConfig { iz: Some(f64::NAN), ..Default::default() }, "plant.iz"),
-            (PlantConfig { b: Some(f64::INFINITY), ..Default::default() }, "plant.b"),
-            (PlantConfig { j_tp: Some(-1e-5), ..Default::default() }, "plant.j_tp"),
-            (PlantConfig { omega_max: Some(0.0), ..Default::default() }, "plant.omega_max"),
+            (
+                PlantConfig {
+                    m: Some(0.0),
+                    ..Default::default()
+                },
+                "plant.m",
+            ),
+            (
+                PlantConfig {
+                    m: Some(-1.0),
+                    ..Default::default()
+                },
+                "plant.m",
+            ),
+            (
+                PlantConfig {
+                    iy: Some(-8e-3),
+                    ..Default::default()
+                },
+                "plant.iy",
+            ),
+            (
+                PlantConfig {
+                    iz: Some(f64::NAN),
+                    ..Default::default()
+                },
+                "plant.iz",
+            ),
+            (
+                PlantConfig {
+                    b: Some(f64::INFINITY),
+                    ..Default::default()
+                },
+                "plant.b",
+            ),
+            (
+                PlantConfig {
+                    j_tp: Some(-1e-5),
+                    ..Default::default()
+                },
+                "plant.j_tp",
+            ),
+            (
+                PlantConfig {
+                    omega_max: Some(0.0),
+                    ..Default::default()
+                },
+                "plant.omega_max",
+            ),
         ] {
             let err = cfg.params().unwrap_err().to_string();
             assert!(err.contains(key), "{err} should name {key}");
@@ -187,7 +238,12 @@ mod tests {
 
     #[test]
     fn omega_max_follows_the_configured_mass() {
-        let p = PlantConfig { m: Some(2.0), ..Default::default() }.params().unwrap();
+        let p = PlantConfig {
+            m: Some(2.0),
+            ..Default::default()
+        }
+        .params()
+        .unwrap();
         assert!((4.0 * p.b * p.omega_max.powi(2) - 2.0 * 2.0 * p.g).abs() < 1e-12);
     }
 }

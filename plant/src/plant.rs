@@ -20,7 +20,11 @@ pub struct PlantOptions {
 
 impl Default for PlantOptions {
     fn default() -> Self {
-        Self { dt: 1e-3, initial: [0.0; 12], disturbance: Disturbance::default() }
+        Self {
+            dt: 1e-3,
+            initial: [0.0; 12],
+            disturbance: Disturbance::default(),
+        }
     }
 }
 
@@ -89,7 +93,10 @@ impl Plant {
     /// was clamped. A non-finite speed is refused and the previous command stays.
     pub fn set_rotor_command(&mut self, cmd: RotorSpeeds) -> Result<bool, BadRotorCommand> {
         if let Some(rotor) = cmd.iter().position(|v| !v.is_finite()) {
-            return Err(BadRotorCommand { rotor: rotor + 1, value: cmd[rotor] });
+            return Err(BadRotorCommand {
+                rotor: rotor + 1,
+                value: cmd[rotor],
+            });
         }
         let mut clamped = false;
         let max = self.params.omega_max;
@@ -165,13 +172,21 @@ impl Plant {
 
     /// True once the state has left any physical range (non-finite, or beyond 1 km, 1 km/s,
     /// 1000 rad/s): the simulation has blown up.
+    #[inline]
     pub fn has_diverged(&self) -> bool {
         use state::*;
+        // `!(|v| <= limit)` is also true for NaN; `|` rather than `||` keeps it branch-free.
+        let out = |v: f64, limit: f64| !(v.abs() <= limit);
         let s = &self.state;
-        !s.iter().all(|v| v.is_finite())
-            || s[X].abs().max(s[Y].abs()).max(s[Z].abs()) > 1e3
-            || s[VX].abs().max(s[VY].abs()).max(s[VZ].abs()) > 1e3
-            || s[DPHI].abs().max(s[DTHETA].abs()).max(s[DPSI].abs()) > 1e3
+        let mut bad = false;
+        for i in [X, Y, Z, VX, VY, VZ, DPHI, DTHETA, DPSI] {
+            bad |= out(s[i], 1e3);
+        }
+        // Angles may wind up (a spinning body), they only have to stay finite.
+        for i in [PHI, THETA, PSI] {
+            bad |= out(s[i], f64::MAX);
+        }
+        bad
     }
 }
 
@@ -191,7 +206,8 @@ mod tests {
 
     fn hovering_plant(params: Params, opts: PlantOptions) -> Plant {
         let mut p = Plant::new(params, opts).unwrap();
-        p.set_rotor_command([params.hover_rotor_speed(); 4]).unwrap();
+        p.set_rotor_command([params.hover_rotor_speed(); 4])
+            .unwrap();
         p
     }
 
@@ -258,7 +274,10 @@ mod tests {
     fn gyroscopic_coupling_is_skew_and_does_no_work() {
         // With J_TP > 0 and a net rotor speed, a roll rate produces pitch acceleration and a
         // pitch rate the opposite roll acceleration (ERRATA 9): Ix·φ̇·φ̈ + Iy·θ̇·θ̈ = 0.
-        let params = Params { j_tp: 6e-5, ..Params::default() };
+        let params = Params {
+            j_tp: 6e-5,
+            ..Params::default()
+        };
         let m = Model::new(&params);
         let mut x = [0.0; 12];
         x[DPHI] = 0.3;
@@ -292,8 +311,18 @@ mod tests {
     #[test]
     fn an_external_force_acts_from_t0_only() {
         let params = Params::default();
-        let disturbance = Disturbance { force: [0.5, 0.0, 0.0], force_t0: 0.2, ..Default::default() };
-        let mut p = hovering_plant(params, PlantOptions { disturbance, ..Default::default() });
+        let disturbance = Disturbance {
+            force: [0.5, 0.0, 0.0],
+            force_t0: 0.2,
+            ..Default::default()
+        };
+        let mut p = hovering_plant(
+            params,
+            PlantOptions {
+                disturbance,
+                ..Default::default()
+            },
+        );
         for _ in 0..200 {
             p.step();
         }
@@ -308,8 +337,17 @@ mod tests {
     #[test]
     fn a_heavier_plant_sinks_at_the_nominal_hover_speed() {
         let params = Params::default();
-        let disturbance = Disturbance { mass_scale: 1.2, ..Default::default() };
-        let mut p = hovering_plant(params, PlantOptions { disturbance, ..Default::default() });
+        let disturbance = Disturbance {
+            mass_scale: 1.2,
+            ..Default::default()
+        };
+        let mut p = hovering_plant(
+            params,
+            PlantOptions {
+                disturbance,
+                ..Default::default()
+            },
+        );
         for _ in 0..100 {
             p.step();
         }

@@ -1,0 +1,279 @@
+//! The four laws behind one type, and the controller step the processes run:
+//! reference at t → law → inverse mixer → rotor limits.
+
+use std::fmt;
+use std::str::FromStr;
+
+use hil_plant::state::*;
+use hil_plant::{Inputs, Mixer, Params, RotorSpeeds, State};
+use thiserror::Error;
+
+use crate::config::{ConfigError, ControllerConfig};
+use crate::dlqr::{self, DlqrDesign, DlqrLaw};
+use crate::fl::{self, FlGains, FlLaw};
+use crate::lqr::{self, LqrDesign, LqrLaw};
+use crate::reference::{RefSample, Reference};
+use crate::riccati::CareError;
+
+/// Which control law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum LawKind {
+    /// Centralized LQR on the 12-state hover linearization.
+    Lqr,
+    /// Decentralized LQR: four subsystems, four CAREs.
+    Dlqr,
+    /// Feedback linearization with the desired-rate feedforward (stable).
+    Fl,
+    /// Feedback linearization as printed, no rate feedforward (unstable with Table II).
+    FlPaper,
+}
+
+impl LawKind {
+    pub const ALL: [LawKind; 4] = [LawKind::Lqr, LawKind::Dlqr, LawKind::Fl, LawKind::FlPaper];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            LawKind::Lqr => "lqr",
+            LawKind::Dlqr => "dlqr",
+            LawKind::Fl => "fl",
+            LawKind::FlPaper => "fl-paper",
+        }
+    }
+}
+
+impl fmt::Display for LawKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("unknown law `{0}`: expected one of lqr, dlqr, fl, fl-paper")]
+pub struct UnknownLaw(pub String);
+
+impl FromStr for LawKind {
+    type Err = UnknownLaw;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        LawKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| UnknownLaw(s.to_owned()))
+    }
+}
+
+/// Why a law could not be designed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum DesignError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("{what}: {source}")]
+    Care {
+        what: &'static str,
+        source: CareError,
+    },
+    #[error("the eigenvalue computation did not converge")]
+    Eigenvalues,
+}
+
+/// ψ folded into (−π, π], so that a yaw error never takes the long way round.
+#[inline]
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    // In range (the usual case) the angle is returned untouched, exactly and without an fmod.
+    if a > -PI && a <= PI {
+        return a;
+    }
+    let w = (a + PI).rem_euclid(TAU) - PI;
+    if w == -PI { PI } else { w }
+}
+
+/// χ − χ_ref, where χ_ref holds p_ref, v_ref, ψ_ref and ψ̇_ref (the yaw error wrapped).
+#[inline]
+pub fn tracking_error(x: &State, r: &RefSample) -> State {
+    let mut e = *x;
+    for i in 0..3 {
+        e[X + i] -= r.p[i];
+        e[VX + i] -= r.v[i];
+    }
+    e[PSI] = wrap_angle(x[PSI] - r.psi);
+    e[DPSI] -= r.dpsi;
+    e
+}
+
+/// Everything a law was designed from, for `hil gains`.
+#[derive(Debug, Clone)]
+pub enum Design {
+    Lqr(LqrDesign),
+    Dlqr(DlqrDesign),
+    Fl {
+        gains: FlGains,
+        rate_feedforward: bool,
+    },
+}
+
+impl Design {
+    pub fn new(
+        kind: LawKind,
+        params: &Params,
+        cfg: &ControllerConfig,
+    ) -> Result<Self, DesignError> {
+        cfg.validate()?;
+        Ok(match kind {
+            LawKind::Lqr => Design::Lqr(lqr::design(params, &cfg.lqr)?),
+            LawKind::Dlqr => Design::Dlqr(dlqr::design(params, cfg)?),
+            LawKind::Fl => Design::Fl {
+                gains: fl::design_gains(&cfg.fl)?,
+                rate_feedforward: true,
+            },
+            LawKind::FlPaper => Design::Fl {
+                gains: fl::design_gains(&cfg.fl)?,
+                rate_feedforward: false,
+            },
+        })
+    }
+}
+
+/// A designed law, ready to step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Law {
+    Lqr(LqrLaw),
+    Dlqr(DlqrLaw),
+    Fl(FlLaw),
+}
+
+impl Law {
+    pub fn new(params: &Params, design: &Design) -> Self {
+        match design {
+            Design::Lqr(d) => Law::Lqr(LqrLaw::new(params, d)),
+            Design::Dlqr(d) => Law::Dlqr(DlqrLaw::new(params, d)),
+            Design::Fl {
+                gains,
+                rate_feedforward,
+            } => Law::Fl(FlLaw::new(params, gains, *rate_feedforward)),
+        }
+    }
+
+    /// The thrust and moments the law asks for.
+    #[inline]
+    pub fn inputs(&self, x: &State, r: &RefSample, omega: &RotorSpeeds) -> Inputs {
+        match self {
+            Law::Lqr(l) => l.inputs(&tracking_error(x, r)),
+            Law::Dlqr(l) => l.inputs(&tracking_error(x, r)),
+            Law::Fl(l) => l.inputs(x, r, omega),
+        }
+    }
+}
+
+/// What one controller step produces.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    /// Rotor speeds to apply (rad/s), within [0, Ω_max].
+    pub omega: RotorSpeeds,
+    /// The thrust and moments the law asked for, before the rotor limits.
+    pub requested: Inputs,
+    /// Some rotor speed was clamped to its limits (or the request was not finite).
+    pub saturated: bool,
+}
+
+/// The controller: a law, its reference and the nominal mixer. `step` allocates nothing.
+///
+/// ```
+/// use hil_controller::{Controller, ControllerConfig, LawKind, Reference};
+/// use hil_plant::Params;
+///
+/// let params = Params::default();
+/// let ctl = Controller::new(LawKind::Lqr, &params, &ControllerConfig::default(), Reference::paper())
+///     .unwrap();
+/// // At rest at the start of the paper reference, the law asks for hover.
+/// let cmd = ctl.step(0.0, &[0.0; 12], &[params.hover_rotor_speed(); 4]);
+/// assert!((cmd.requested[0] - params.m * params.g).abs() < 1e-12);
+/// ```
+#[derive(Debug, Clone)]
+pub struct Controller {
+    kind: LawKind,
+    law: Law,
+    design: Design,
+    reference: Reference,
+    mixer: Mixer,
+    omega_max: f64,
+}
+
+impl Controller {
+    pub fn new(
+        kind: LawKind,
+        params: &Params,
+        cfg: &ControllerConfig,
+        reference: Reference,
+    ) -> Result<Self, DesignError> {
+        let design = Design::new(kind, params, cfg)?;
+        Ok(Self {
+            kind,
+            law: Law::new(params, &design),
+            design,
+            reference,
+            mixer: Mixer::new(params),
+            omega_max: params.omega_max,
+        })
+    }
+
+    /// The rotor command for state `x` measured at simulated time `t`, with the rotors at
+    /// `omega` (for the gyroscopic terms).
+    #[inline]
+    pub fn step(&self, t: f64, x: &State, omega: &RotorSpeeds) -> Command {
+        self.step_with(&self.reference.sample(t), x, omega)
+    }
+
+    /// [`Controller::step`] with the reference already sampled at t (a caller that needs it
+    /// anyway saves sampling it twice; the command is the same, bit for bit).
+    #[inline]
+    pub fn step_with(&self, r: &RefSample, x: &State, omega: &RotorSpeeds) -> Command {
+        let requested = self.law.inputs(x, r, omega);
+        let (omega, saturated) = self.mixer.rotor_speeds(&requested, self.omega_max);
+        Command {
+            omega,
+            requested,
+            saturated,
+        }
+    }
+
+    pub fn kind(&self) -> LawKind {
+        self.kind
+    }
+
+    pub fn design(&self) -> &Design {
+        &self.design
+    }
+
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrapped_angles_stay_in_minus_pi_to_pi() {
+        use std::f64::consts::PI;
+        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+        assert!((wrap_angle(-3.0 * PI / 2.0) - PI / 2.0).abs() < 1e-12);
+        assert_eq!(wrap_angle(PI), PI);
+        assert_eq!(wrap_angle(-PI), PI);
+        assert_eq!(wrap_angle(0.25), 0.25);
+    }
+
+    #[test]
+    fn law_names_round_trip_and_unknown_names_are_refused() {
+        for k in LawKind::ALL {
+            assert_eq!(k.name().parse::<LawKind>().unwrap(), k);
+        }
+        assert!(
+            "pid"
+                .parse::<LawKind>()
+                .unwrap_err()
+                .to_string()
+                .contains("`pid`")
+        );
+    }
+}
