@@ -108,9 +108,12 @@ pub struct DlqrConfig {
     pub psi: SubsystemWeights2,
 }
 
+/// (name, Q diagonal, R) of one subsystem, each `None` when not set.
+pub type SubsystemOverride<'a> = (&'static str, Option<&'a [f64]>, Option<f64>);
+
 impl DlqrConfig {
-    /// (name, Q diagonal, R) of each subsystem, in the order of [`crate::dlqr::SUBSYSTEMS`].
-    pub fn subsystems(&self) -> [(&'static str, Option<&[f64]>, Option<f64>); 4] {
+    /// The weights set for each subsystem, in the order of [`crate::dlqr::SUBSYSTEMS`].
+    pub fn subsystems(&self) -> [SubsystemOverride<'_>; 4] {
         [
             ("x_theta", self.x_theta.q(), self.x_theta.r),
             ("y_phi", self.y_phi.q(), self.y_phi.r),

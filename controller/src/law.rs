@@ -103,8 +103,8 @@ pub fn tracking_error(x: &State, r: &RefSample) -> State {
 /// Everything a law was designed from, for `hil gains`.
 #[derive(Debug, Clone)]
 pub enum Design {
-    Lqr(LqrDesign),
-    Dlqr(DlqrDesign),
+    Lqr(Box<LqrDesign>),
+    Dlqr(Box<DlqrDesign>),
     Fl {
         gains: FlGains,
         rate_feedforward: bool,
@@ -119,8 +119,8 @@ impl Design {
     ) -> Result<Self, DesignError> {
         cfg.validate()?;
         Ok(match kind {
-            LawKind::Lqr => Design::Lqr(lqr::design(params, &cfg.lqr)?),
-            LawKind::Dlqr => Design::Dlqr(dlqr::design(params, cfg)?),
+            LawKind::Lqr => Design::Lqr(Box::new(lqr::design(params, &cfg.lqr)?)),
+            LawKind::Dlqr => Design::Dlqr(Box::new(dlqr::design(params, cfg)?)),
             LawKind::Fl => Design::Fl {
                 gains: fl::design_gains(&cfg.fl)?,
                 rate_feedforward: true,

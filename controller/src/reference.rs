@@ -245,10 +245,10 @@ fn check_waypoint(w: &Waypoint, prev_t: Option<f64>) -> Result<(), String> {
     if w.t < 0.0 {
         return Err(format!("`t` must be >= 0, got {}", w.t));
     }
-    if let Some(p) = prev_t {
-        if !(w.t > p) {
-            return Err(format!("`t` must increase strictly: {} follows {p}", w.t));
-        }
+    if let Some(p) = prev_t
+        && w.t <= p
+    {
+        return Err(format!("`t` must increase strictly: {} follows {p}", w.t));
     }
     Ok(())
 }

@@ -140,7 +140,8 @@ pub fn solve_care(
         };
         let candidate = symmetrize(&(&p + delta));
         let cand_res = care_residual(a, &g, q, &candidate);
-        if !(cand_res.norm() < res.norm()) {
+        let (new, old) = (cand_res.norm(), res.norm());
+        if new.is_nan() || new >= old {
             break;
         }
         p = candidate;
@@ -152,7 +153,8 @@ pub fn solve_care(
     let closed = a - b * &k;
     let closed_loop_eigenvalues =
         eigenvalues(&closed).ok_or(CareError::EigenvaluesDidNotConverge)?;
-    if !(spectral_abscissa(&closed_loop_eigenvalues) < 0.0) {
+    let abscissa = spectral_abscissa(&closed_loop_eigenvalues);
+    if abscissa.is_nan() || abscissa >= 0.0 {
         return Err(CareError::NoStabilizingSolution);
     }
     Ok(CareSolution {

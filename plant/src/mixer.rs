@@ -58,8 +58,8 @@ impl Mixer {
         let max_sq = omega_max * omega_max;
         let mut clamped = false;
         let omega = w.map(|wi| {
-            // `!(wi >= 0)` also catches NaN.
-            if !(wi >= 0.0) {
+            // NaN fails every comparison, so it lands here too.
+            if wi.is_nan() || wi < 0.0 {
                 clamped = true;
                 0.0
             } else if wi > max_sq {

@@ -54,6 +54,8 @@ pub struct Plant {
     mixer: Mixer,
     disturbance: Disturbance,
     dt: f64,
+    /// 1/dt: time is `step / rate`, which is exact for whole-Hz rates (2.002, not 2.0020000000000002).
+    rate: f64,
     step: u64,
     state: State,
     omega: RotorSpeeds,
@@ -81,6 +83,7 @@ impl Plant {
             mixer: Mixer::new(&params),
             disturbance: opts.disturbance,
             dt: opts.dt,
+            rate: 1.0 / opts.dt,
             step: 0,
             state: opts.initial,
             omega: [0.0; 4],
@@ -132,7 +135,7 @@ impl Plant {
     /// Simulated time of the current state, `steps · dt`.
     #[inline]
     pub fn time(&self) -> f64 {
-        self.step as f64 * self.dt
+        self.step as f64 / self.rate
     }
 
     /// Integration steps taken so far.
@@ -175,8 +178,8 @@ impl Plant {
     #[inline]
     pub fn has_diverged(&self) -> bool {
         use state::*;
-        // `!(|v| <= limit)` is also true for NaN; `|` rather than `||` keeps it branch-free.
-        let out = |v: f64, limit: f64| !(v.abs() <= limit);
+        // NaN is out too; `|` rather than `||` keeps it branch-free.
+        let out = |v: f64, limit: f64| v.is_nan() | (v.abs() > limit);
         let s = &self.state;
         let mut bad = false;
         for i in [X, Y, Z, VX, VY, VZ, DPHI, DTHETA, DPSI] {

@@ -1,0 +1,94 @@
+//! The flight options every flying subcommand takes, so that a user gives one set of options.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use hil::config::Config;
+use hil::sim::{Flight, Timing};
+use hil_controller::{LawKind, Reference};
+
+use super::{Failure, input};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LawArg {
+    /// Centralized LQR, Q = 0.1·I12, R = diag(0.1, 10, 100, 10).
+    Lqr,
+    /// Decentralized LQR: four subsystems, each its own Riccati equation.
+    Dlqr,
+    /// Feedback linearization with the desired-rate feedforward (ERRATA 31).
+    Fl,
+    /// Feedback linearization as printed: unstable with the Table II gains.
+    FlPaper,
+}
+
+impl From<LawArg> for LawKind {
+    fn from(l: LawArg) -> Self {
+        match l {
+            LawArg::Lqr => LawKind::Lqr,
+            LawArg::Dlqr => LawKind::Dlqr,
+            LawArg::Fl => LawKind::Fl,
+            LawArg::FlPaper => LawKind::FlPaper,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct FlightArgs {
+    /// Control law.
+    #[arg(long, value_enum, default_value = "lqr")]
+    pub law: LawArg,
+    /// `paper` (quintic segments through the paper's waypoints), `paper-step`, or a CSV file of
+    /// waypoints `t,x,y,z,psi` joined by the same quintic.
+    #[arg(
+        long,
+        default_value = "paper",
+        value_name = "paper|paper-step|FILE.csv"
+    )]
+    pub reference: String,
+    /// Flight duration (s).
+    #[arg(
+        long,
+        default_value_t = 30.0,
+        value_name = "S",
+        allow_negative_numbers = true
+    )]
+    pub duration: f64,
+    /// Plant integration rate (Hz); the RK4 step is its inverse.
+    #[arg(
+        long,
+        default_value_t = 1000.0,
+        value_name = "HZ",
+        allow_negative_numbers = true
+    )]
+    pub plant_rate: f64,
+    /// Control rate (Hz); must divide the plant rate (zero-order hold in between).
+    #[arg(
+        long,
+        default_value_t = 1000.0,
+        value_name = "HZ",
+        allow_negative_numbers = true
+    )]
+    pub control_rate: f64,
+    /// TOML file overriding Table I, the disturbances, the weights and the gains.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+}
+
+impl FlightArgs {
+    /// The flight these options describe; every refusal is bad input.
+    pub fn flight(&self) -> Result<Flight, Failure> {
+        let config = Config::load(self.config.as_deref()).map_err(input)?;
+        let reference = Reference::parse(&self.reference)
+            .with_context(|| format!("--reference {}", self.reference))
+            .map_err(input)?;
+        let timing =
+            Timing::new(self.plant_rate, self.control_rate, self.duration).map_err(input)?;
+        Ok(Flight {
+            law: self.law.into(),
+            reference,
+            timing,
+            config,
+        })
+    }
+}

@@ -1,0 +1,61 @@
+//! Subcommands, and how a failure becomes a message and an exit code.
+
+mod flight_args;
+mod gains;
+mod plot;
+mod sim;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Zero-copy shared-memory HIL and real-time simulation of a quadrotor (Belkheiri et al.).
+#[derive(Debug, Parser)]
+#[command(name = "hil", version, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    Sim(sim::SimArgs),
+    Gains(gains::GainsArgs),
+    Plot(plot::PlotArgs),
+}
+
+pub fn run(cli: Cli) -> Result<(), Failure> {
+    match cli.command {
+        Command::Sim(args) => sim::run(args),
+        Command::Gains(args) => gains::run(args),
+        Command::Plot(args) => plot::run(args),
+    }
+}
+
+/// A failed command: bad input (exit 2, like a usage error) or a failure while running (exit 1).
+#[derive(Debug)]
+pub enum Failure {
+    Input(anyhow::Error),
+    Runtime(anyhow::Error),
+}
+
+impl Failure {
+    pub fn report(self) -> ExitCode {
+        let (err, code) = match self {
+            Failure::Input(e) => (e, 2),
+            Failure::Runtime(e) => (e, 1),
+        };
+        eprintln!("error: {err:#}");
+        ExitCode::from(code)
+    }
+}
+
+/// Marks an error as bad input.
+pub fn input(e: impl Into<anyhow::Error>) -> Failure {
+    Failure::Input(e.into())
+}
+
+/// Marks an error as a failure while running.
+pub fn runtime(e: impl Into<anyhow::Error>) -> Failure {
+    Failure::Runtime(e.into())
+}

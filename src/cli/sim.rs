@@ -1,0 +1,101 @@
+//! `hil sim`.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use hil::runlog;
+use hil::sim::{self, SimSummary};
+
+use super::flight_args::FlightArgs;
+use super::{Failure, input, runtime};
+
+/// Fly the plant and the controller in one process, as fast as possible (the reference run).
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:\n  \
+    hil sim --law fl --out fl.csv --plot fl.png\n  \
+    hil sim --law dlqr --control-rate 250 --json\n  \
+    hil sim --law lqr --reference waypoints.csv --config heavy.toml")]
+pub struct SimArgs {
+    #[command(flatten)]
+    pub flight: FlightArgs,
+    /// Write the run log (CSV, one row per plant step) here.
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// Keep every Nth plant step in the log and the plot.
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub decimate: u64,
+    /// Print only the summary, as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Draw the paper's figures of this flight into a PNG.
+    #[arg(long, value_name = "FILE.png")]
+    pub plot: Option<PathBuf>,
+}
+
+pub fn run(args: SimArgs) -> Result<(), Failure> {
+    let flight = args.flight.flight()?;
+    let record = (args.out.is_some() || args.plot.is_some()).then_some(args.decimate);
+    let outcome = sim::run(&flight, record).map_err(input)?;
+    if let Some(path) = &args.out {
+        runlog::write_file(path, &outcome.rows).map_err(runtime)?;
+    }
+    if let Some(path) = &args.plot {
+        let s = &outcome.summary;
+        let title = format!(
+            "{} · {} reference · plant {} Hz / control {} Hz",
+            s.law, s.reference, s.plant_rate_hz, s.control_rate_hz
+        );
+        hil::plot::plot_run(&outcome.rows, &title, path)
+            .with_context(|| format!("--plot {}", path.display()))
+            .map_err(runtime)?;
+    }
+    if args.json {
+        let text = serde_json::to_string_pretty(&outcome.summary).map_err(runtime)?;
+        println!("{text}");
+    } else {
+        print!("{}", summary_table(&outcome.summary));
+    }
+    Ok(())
+}
+
+/// The short human-readable summary.
+pub fn summary_table(s: &SimSummary) -> String {
+    let f = &s.figures;
+    let verdict = match (f.stable, f.diverged_at_s) {
+        (true, _) => "yes".to_owned(),
+        (false, Some(t)) => format!("NO: the flight diverged at t = {t:.3} s and was stopped"),
+        (false, None) => format!(
+            "NO: over the last 5 s max |v| = {:.3} m/s, max angle rate = {:.3} rad/s (limits 0.02)",
+            f.settle_max_speed_m_s, f.settle_max_angle_rate_rad_s
+        ),
+    };
+    let deg = 180.0 / std::f64::consts::PI;
+    format!(
+        "hil sim: {law}, {reference} reference, {dur} s, plant {pr} Hz, control {cr} Hz\n\
+         \x20 steps                      {steps} ({sps:.2} M steps/s)\n\
+         \x20 position error  rms        {rms:.4} m\n\
+         \x20                 max        {max:.4} m\n\
+         \x20                 final      {fin:.5} m\n\
+         \x20 max |phi|, |theta|         {phi:.2} deg, {theta:.2} deg\n\
+         \x20 rotor speed                {wmin:.1} .. {wmax:.1} rad/s\n\
+         \x20 saturated control updates  {sat} of {upd}\n\
+         \x20 stable                     {verdict}\n",
+        law = s.law,
+        reference = s.reference,
+        dur = s.duration_s,
+        pr = s.plant_rate_hz,
+        cr = s.control_rate_hz,
+        steps = s.steps,
+        sps = s.steps_per_s / 1e6,
+        rms = f.rms_position_error_m,
+        max = f.max_position_error_m,
+        fin = f.final_position_error_m,
+        phi = f.max_abs_phi_rad * deg,
+        theta = f.max_abs_theta_rad * deg,
+        wmin = f.rotor_speed_min_rad_s,
+        wmax = f.rotor_speed_max_rad_s,
+        sat = f.saturated_control_updates,
+        upd = f.control_updates,
+    )
+}
