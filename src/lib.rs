@@ -2,7 +2,8 @@
 //! its figures. The binary (`src/main.rs`) only parses arguments and prints.
 
 pub mod config;
-pub mod flight_stats;
 pub mod plot;
-pub mod runlog;
 pub mod sim;
+
+/// Shared with the processes; re-exported where `hil sim` users found them.
+pub use hil_common::{flight_stats, runlog};

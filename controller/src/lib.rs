@@ -35,8 +35,10 @@ pub mod gains;
 pub mod law;
 pub mod linearize;
 pub mod lqr;
-pub mod reference;
 pub mod riccati;
+
+/// References live in `hil-common`: the plant process logs them too.
+pub use hil_common::reference;
 
 pub use config::{ConfigError, ControllerConfig};
 pub use law::{Command, Controller, Design, DesignError, Law, LawKind};

@@ -25,7 +25,9 @@ pub mod mixer;
 pub mod model;
 pub mod params;
 pub mod plant;
-pub mod state;
+
+/// The state layout is shared with every process, so it lives in `hil-common`.
+pub use hil_common::state;
 
 pub use disturbance::{Disturbance, DisturbanceConfig};
 pub use mixer::Mixer;

@@ -1,9 +1,8 @@
 //! The flight summary: tracking error, attitude, rotor speeds and whether the flight settled,
 //! accumulated step by step without allocating (the plant process keeps the same figures).
 
-use hil_controller::RefSample;
-use hil_plant::State;
-use hil_plant::state::*;
+use crate::reference::RefSample;
+use crate::state::*;
 use serde::Serialize;
 
 /// The last window over which a flight must have settled to count as stable (s).

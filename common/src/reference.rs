@@ -2,7 +2,7 @@
 //! waypoint file, with analytic velocity, acceleration and jerk.
 //!
 //! ```
-//! use hil_controller::reference::Reference;
+//! use hil_common::reference::Reference;
 //!
 //! let r = Reference::parse("paper").unwrap();
 //! let mid = r.sample(5.0); // halfway along the first segment
