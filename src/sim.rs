@@ -6,13 +6,12 @@ use std::time::Instant;
 
 use hil_controller::{Controller, DesignError, LawKind, Reference};
 use hil_plant::{Plant, PlantError, PlantOptions, state};
-use serde::Serialize;
 use thiserror::Error;
 
 pub use hil_common::timing::{Timing, TimingError};
 
 use crate::config::Config;
-use hil_common::flight_stats::{FlightFigures, FlightStats};
+use hil_common::flight_stats::FlightStats;
 use hil_common::runlog::RunRow;
 
 /// Everything a flight is made of.
@@ -60,22 +59,8 @@ impl Flight {
     }
 }
 
-/// What `hil sim --json` prints.
-#[derive(Debug, Clone, Serialize)]
-pub struct SimSummary {
-    pub law: String,
-    pub reference: String,
-    pub duration_s: f64,
-    pub plant_rate_hz: f64,
-    pub control_rate_hz: f64,
-    /// Plant integration steps taken.
-    pub steps: u64,
-    #[serde(flatten)]
-    pub figures: FlightFigures,
-    /// Plant steps per second of wall time of the stepping loop alone.
-    pub steps_per_s: f64,
-    pub loop_wall_time_s: f64,
-}
+/// What `hil sim --json` prints: the flight summary every process shares.
+pub use hil_common::report::FlightSummary as SimSummary;
 
 pub struct SimOutcome {
     pub summary: SimSummary,
@@ -100,14 +85,14 @@ pub fn run(flight: &Flight, record_every: Option<u64>) -> Result<SimOutcome, Sim
     for k in 0..=timing.steps {
         let t = plant.time();
         let r = reference.sample(t);
-        if k % timing.ratio == 0 {
+        if k.is_multiple_of(timing.ratio) {
             let cmd = controller.step_with(&r, plant.state(), plant.rotor_speeds());
             // The controller clamps to the same limits and never emits a non-finite speed.
             let _ = plant.set_rotor_command(cmd.omega);
             stats.control_update(cmd.saturated);
         }
         stats.record(t, plant.state(), &r, plant.rotor_speeds());
-        if record_every.is_some() && k % decimate == 0 {
+        if record_every.is_some() && k.is_multiple_of(decimate) {
             rows.push(RunRow {
                 t,
                 state: *plant.state(),

@@ -3,7 +3,7 @@
 
 use crate::reference::RefSample;
 use crate::state::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The last window over which a flight must have settled to count as stable (s).
 pub const SETTLE_WINDOW_S: f64 = 5.0;
@@ -116,7 +116,7 @@ impl FlightStats {
 }
 
 /// The summary figures, as they appear in `hil sim --json`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FlightFigures {
     /// RMS over every plant step of ‖p − p_ref(t)‖.
     pub rms_position_error_m: f64,

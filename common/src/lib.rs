@@ -1,8 +1,22 @@
 //! What every process of the rig shares: the state layout, the messages and their topics, the
 //! fixed-rate loop and its real-time setup, the references, the run log and the flight figures.
 
+pub mod alloc_count;
+pub mod clock;
+pub mod events;
 pub mod flight_stats;
+pub mod histogram;
+pub mod ipc;
+pub mod log_writer;
+pub mod messages;
+pub mod pacer;
 pub mod reference;
+pub mod report;
+pub mod rt;
 pub mod runlog;
+pub mod shutdown;
 pub mod state;
+pub mod sync;
 pub mod timing;
+pub mod topics;
+pub mod waiting;

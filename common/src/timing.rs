@@ -79,6 +79,16 @@ impl Timing {
     pub fn dt(&self) -> f64 {
         1.0 / self.plant_rate_hz
     }
+
+    /// The plant period in whole nanoseconds (what a real-time loop paces at).
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.plant_rate_hz).round() as u64
+    }
+
+    /// The control period in whole nanoseconds.
+    pub fn control_period_ns(&self) -> u64 {
+        (1e9 / self.control_rate_hz).round() as u64
+    }
 }
 
 #[cfg(test)]

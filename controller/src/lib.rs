@@ -35,6 +35,7 @@ pub mod gains;
 pub mod law;
 pub mod linearize;
 pub mod lqr;
+pub mod node;
 pub mod riccati;
 
 /// References live in `hil-common`: the plant process logs them too.

@@ -23,6 +23,7 @@
 pub mod disturbance;
 pub mod mixer;
 pub mod model;
+pub mod node;
 pub mod params;
 pub mod plant;
 

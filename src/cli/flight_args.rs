@@ -22,6 +22,11 @@ pub enum LawArg {
     FlPaper,
 }
 
+/// The command-line name of a law.
+pub fn law_name(l: LawArg) -> &'static str {
+    LawKind::from(l).name()
+}
+
 impl From<LawArg> for LawKind {
     fn from(l: LawArg) -> Self {
         match l {

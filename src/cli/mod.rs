@@ -1,8 +1,13 @@
 //! Subcommands, and how a failure becomes a message and an exit code.
 
+mod controller;
 mod flight_args;
 mod gains;
+mod plant;
 mod plot;
+mod process_args;
+mod report;
+mod run;
 mod sim;
 
 use std::process::ExitCode;
@@ -20,6 +25,9 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     Sim(sim::SimArgs),
+    Run(run::RunCmdArgs),
+    Plant(plant::PlantArgs),
+    Controller(controller::ControllerArgs),
     Gains(gains::GainsArgs),
     Plot(plot::PlotArgs),
 }
@@ -27,6 +35,9 @@ enum Command {
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Sim(args) => sim::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Plant(args) => plant::run(args),
+        Command::Controller(args) => controller::run(args),
         Command::Gains(args) => gains::run(args),
         Command::Plot(args) => plot::run(args),
     }

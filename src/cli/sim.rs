@@ -59,6 +59,14 @@ pub fn run(args: SimArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn steps_per_s(v: f64) -> String {
+    if v >= 1e5 {
+        format!("{:.2} M", v / 1e6)
+    } else {
+        format!("{v:.0}")
+    }
+}
+
 /// The short human-readable summary.
 pub fn summary_table(s: &SimSummary) -> String {
     let f = &s.figures;
@@ -73,7 +81,7 @@ pub fn summary_table(s: &SimSummary) -> String {
     let deg = 180.0 / std::f64::consts::PI;
     format!(
         "hil sim: {law}, {reference} reference, {dur} s, plant {pr} Hz, control {cr} Hz\n\
-         \x20 steps                      {steps} ({sps:.2} M steps/s)\n\
+         \x20 steps                      {steps} ({sps} steps/s)\n\
          \x20 position error  rms        {rms:.4} m\n\
          \x20                 max        {max:.4} m\n\
          \x20                 final      {fin:.5} m\n\
@@ -87,7 +95,7 @@ pub fn summary_table(s: &SimSummary) -> String {
         pr = s.plant_rate_hz,
         cr = s.control_rate_hz,
         steps = s.steps,
-        sps = s.steps_per_s / 1e6,
+        sps = steps_per_s(s.steps_per_s),
         rms = f.rms_position_error_m,
         max = f.max_position_error_m,
         fin = f.final_position_error_m,

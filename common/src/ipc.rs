@@ -1,0 +1,430 @@
+//! The iceoryx2 plumbing: one node per process, an [`Outbox`] per message it publishes and an
+//! [`Inbox`] per message it takes, each paired with an event service that wakes the reader.
+//!
+//! Every service of a run is opened with the same quality of service, whichever process comes
+//! first. Samples are loaned from shared memory, written in place and sent; a reader copies the
+//! few hundred bytes out and releases the slot at once, so a slow reader never holds the writer's
+//! memory.
+//!
+//! ```no_run
+//! use hil_common::ipc::{Inbox, IpcOptions, Outbox, open_node};
+//! use hil_common::messages::State;
+//! use hil_common::topics::Topics;
+//!
+//! let ipc = IpcOptions::with_prefix("doc_");
+//! let config = ipc.config().unwrap();
+//! let node = open_node("hil-doc", &config).unwrap();
+//! let topics = Topics::new("doc".parse().unwrap());
+//! let out: Outbox<State> = Outbox::open(&node, &topics.state(), &topics.state_event()).unwrap();
+//! let inbox: Inbox<State> = Inbox::open(&node, &topics.state(), &topics.state_event()).unwrap();
+//! ```
+
+use std::fmt::Debug;
+use std::time::Duration;
+
+use iceoryx2::config::Config;
+use iceoryx2::node::NodeState;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use thiserror::Error;
+
+/// Publishers a service admits: the process, a restarted one while the old is being cleaned,
+/// and room for a bridge or a test's rogue publisher.
+const MAX_PUBLISHERS: usize = 4;
+/// Subscribers: the peer, `hil run`'s progress observer, a benchmark or a recorder.
+const MAX_SUBSCRIBERS: usize = 8;
+const MAX_NODES: usize = 16;
+/// Room for a reader that wakes late; older samples are overwritten (the newest matters).
+const BUFFER: usize = 16;
+/// Longest a service name may be once the run id is in it.
+const MAX_SERVICE_NAME: usize = 255;
+
+/// Which iceoryx2 domain a run lives in: the file prefix (in /dev/shm and the iceoryx2 folder)
+/// and, optionally, the folder itself.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IpcOptions {
+    pub prefix: String,
+    pub root: Option<String>,
+}
+
+impl Default for IpcOptions {
+    fn default() -> Self {
+        Self {
+            prefix: DEFAULT_PREFIX.into(),
+            root: None,
+        }
+    }
+}
+
+/// iceoryx2's own default prefix.
+pub const DEFAULT_PREFIX: &str = "iox2_";
+
+#[derive(Debug, Error)]
+pub enum IpcError {
+    #[error("--iox2-prefix `{0}` must be 1 to 32 characters of A-Z, a-z, 0-9, `_` and `-`")]
+    BadPrefix(String),
+    #[error("--iox2-root `{0}` is not an absolute path iceoryx2 accepts")]
+    BadRoot(String),
+    #[error("cannot create the iceoryx2 node `{name}`: {detail}")]
+    Node { name: String, detail: String },
+    #[error("cannot open the iceoryx2 service `{service}`: {detail}")]
+    Service { service: String, detail: String },
+    #[error("cannot create a {port} on `{service}`: {detail}")]
+    Port {
+        service: String,
+        port: &'static str,
+        detail: String,
+    },
+    #[error("cannot list the iceoryx2 nodes: {0}")]
+    List(String),
+    #[error("iceoryx2 {what} failed on `{service}`: {detail}")]
+    Io {
+        service: String,
+        what: &'static str,
+        detail: String,
+    },
+}
+
+impl IpcOptions {
+    pub fn with_prefix(prefix: &str) -> Self {
+        Self {
+            prefix: prefix.into(),
+            root: None,
+        }
+    }
+
+    /// The iceoryx2 configuration of this domain.
+    pub fn config(&self) -> Result<Config, IpcError> {
+        let ok = !self.prefix.is_empty()
+            && self.prefix.len() <= 32
+            && self
+                .prefix
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+        if !ok {
+            return Err(IpcError::BadPrefix(self.prefix.clone()));
+        }
+        let mut config = Config::default();
+        config.global.prefix = FileName::new(self.prefix.as_bytes())
+            .map_err(|_| IpcError::BadPrefix(self.prefix.clone()))?;
+        if let Some(root) = &self.root {
+            let path = Path::new(root.as_bytes()).map_err(|_| IpcError::BadRoot(root.clone()))?;
+            if !root.starts_with('/') {
+                return Err(IpcError::BadRoot(root.clone()));
+            }
+            config.global.set_root_path(&path);
+        }
+        Ok(config)
+    }
+}
+
+/// A node of the domain, with iceoryx2's own signal handling off: the processes handle
+/// SIGINT and SIGTERM themselves (see [`crate::shutdown`]).
+pub fn open_node(name: &str, config: &Config) -> Result<Node<ipc::Service>, IpcError> {
+    let err = |detail: String| IpcError::Node {
+        name: name.to_owned(),
+        detail,
+    };
+    let node_name = NodeName::new(name).map_err(|e| err(format!("{e:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| err(format!("{e:?}")))
+}
+
+/// What [`remove_stale_resources`] found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StaleCleanup {
+    pub dead_nodes: usize,
+    pub removed: usize,
+    pub failed: usize,
+}
+
+/// Removes the resources of every dead node of the domain (a process killed before it could
+/// clean up). Never touches the resources of a live node.
+pub fn remove_stale_resources(config: &Config) -> Result<StaleCleanup, IpcError> {
+    let mut report = StaleCleanup::default();
+    Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            report.dead_nodes += 1;
+            match view.try_remove_stale_resources() {
+                Ok(()) => report.removed += 1,
+                Err(e) => {
+                    report.failed += 1;
+                    tracing::warn!("iceoryx2: cannot remove the resources of a dead node: {e:?}");
+                }
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::List(format!("{e:?}")))?;
+    Ok(report)
+}
+
+/// Nodes of the domain, alive or not.
+pub fn node_count(config: &Config) -> Result<usize, IpcError> {
+    let mut n = 0;
+    Node::<ipc::Service>::list(config, |_| {
+        n += 1;
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::List(format!("{e:?}")))?;
+    Ok(n)
+}
+
+/// Removes the domain's global management segment (16 bytes in /dev/shm holding iceoryx2's
+/// node counter, kept by design after the last node leaves) once no node of the domain is left,
+/// so that a clean stop leaves no file behind. Node ids also carry the pid and creation time, so
+/// a counter that starts again cannot collide. Returns whether it was removed.
+pub fn remove_domain_if_empty(config: &Config) -> Result<bool, IpcError> {
+    if node_count(config)? > 0 {
+        return Ok(false);
+    }
+    // Safety: no node of this domain exists (checked just above), which is the condition
+    // iceoryx2 states for removing the segment.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(config) }.map_err(|e| {
+        IpcError::Io {
+            service: "global management segment".into(),
+            what: "remove",
+            detail: format!("{e:?}"),
+        }
+    })
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    if name.len() > MAX_SERVICE_NAME {
+        return Err(IpcError::Service {
+            service: name.into(),
+            detail: "name too long".into(),
+        });
+    }
+    ServiceName::new(name).map_err(|e| IpcError::Service {
+        service: name.into(),
+        detail: format!("{e:?}"),
+    })
+}
+
+fn open_pub_sub<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    history: usize,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .subscriber_max_buffer_size(BUFFER)
+        .history_size(history)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: name.into(),
+            detail: format!("{e:?}"),
+        })
+}
+
+fn open_event(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<event::PortFactory<ipc::Service>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(MAX_PUBLISHERS)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: name.into(),
+            detail: format!("{e:?}"),
+        })
+}
+
+/// A message the process publishes, and the event that wakes its readers.
+pub struct Outbox<T: Debug + ZeroCopySend + Copy + 'static> {
+    name: String,
+    service: publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    publisher: Publisher<ipc::Service, T, ()>,
+    _event: event::PortFactory<ipc::Service>,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
+    /// Opens (or creates) `topic` and its `event` service. A new State reader receives the last
+    /// sample at once (history 1); commands have no history, an old one answers nothing.
+    pub fn open(node: &Node<ipc::Service>, topic: &str, event: &str) -> Result<Self, IpcError> {
+        let service = open_pub_sub::<T>(node, topic, history_for(topic))?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                service: topic.into(),
+                port: "publisher",
+                detail: format!("{e:?}"),
+            })?;
+        let ev = open_event(node, event)?;
+        let notifier = ev.notifier_builder().create().map_err(|e| IpcError::Port {
+            service: event.into(),
+            port: "notifier",
+            detail: format!("{e:?}"),
+        })?;
+        Ok(Self {
+            name: topic.to_owned(),
+            service,
+            publisher,
+            _event: ev,
+            notifier,
+        })
+    }
+
+    /// Loans a sample, writes `msg` into it in place and sends it; allocation-free.
+    #[inline]
+    pub fn send(&self, msg: T) -> Result<(), IpcError> {
+        let sample = crate::alloc_count::in_ipc(|| self.publisher.loan_uninit())
+            .map_err(|e| self.io("loan", e))?;
+        let sample = sample.write_payload(msg);
+        crate::alloc_count::in_ipc(|| sample.send()).map_err(|e| self.io("send", e))?;
+        Ok(())
+    }
+
+    /// Wakes every reader waiting on the event.
+    #[inline]
+    pub fn notify(&self) -> Result<(), IpcError> {
+        crate::alloc_count::in_ipc(|| self.notifier.notify()).map_err(|e| self.io("notify", e))?;
+        Ok(())
+    }
+
+    /// Subscribers connected to this message now.
+    pub fn readers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    pub fn topic(&self) -> &str {
+        &self.name
+    }
+
+    #[cold]
+    fn io(&self, what: &'static str, e: impl Debug) -> IpcError {
+        IpcError::Io {
+            service: self.name.clone(),
+            what,
+            detail: format!("{e:?}"),
+        }
+    }
+}
+
+/// A message the process takes, and the event it can sleep on.
+pub struct Inbox<T: Debug + ZeroCopySend + Copy + 'static> {
+    name: String,
+    service: publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    _event: event::PortFactory<ipc::Service>,
+    listener: Listener<ipc::Service>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
+    pub fn open(node: &Node<ipc::Service>, topic: &str, event: &str) -> Result<Self, IpcError> {
+        let service = open_pub_sub::<T>(node, topic, history_for(topic))?;
+        let subscriber = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                service: topic.into(),
+                port: "subscriber",
+                detail: format!("{e:?}"),
+            })?;
+        let ev = open_event(node, event)?;
+        let listener = ev.listener_builder().create().map_err(|e| IpcError::Port {
+            service: event.into(),
+            port: "listener",
+            detail: format!("{e:?}"),
+        })?;
+        Ok(Self {
+            name: topic.to_owned(),
+            service,
+            subscriber,
+            _event: ev,
+            listener,
+        })
+    }
+
+    /// The oldest sample not yet taken, copied out of shared memory (its slot is released at
+    /// once); allocation-free.
+    #[inline]
+    pub fn receive(&self) -> Result<Option<T>, IpcError> {
+        match crate::alloc_count::in_ipc(|| self.subscriber.receive()) {
+            Ok(Some(sample)) => Ok(Some(*sample)),
+            Ok(None) => Ok(None),
+            Err(e) => Err(self.io("receive", e)),
+        }
+    }
+
+    /// Sleeps until a writer notifies or `timeout` passes; returns whether it was woken.
+    #[inline]
+    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        let n = crate::alloc_count::in_ipc(|| self.listener.timed_wait(|_| {}, timeout))
+            .map_err(|e| self.io("event wait", e))?;
+        Ok(n > 0)
+    }
+
+    /// Drops pending wake-ups without sleeping.
+    #[inline]
+    pub fn clear_events(&self) -> Result<(), IpcError> {
+        self.listener
+            .try_wait(|_| {})
+            .map_err(|e| self.io("event try_wait", e))?;
+        Ok(())
+    }
+
+    /// Publishers connected to this message now.
+    pub fn writers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+
+    pub fn topic(&self) -> &str {
+        &self.name
+    }
+
+    #[cold]
+    fn io(&self, what: &'static str, e: impl Debug) -> IpcError {
+        IpcError::Io {
+            service: self.name.clone(),
+            what,
+            detail: format!("{e:?}"),
+        }
+    }
+}
+
+fn history_for(topic: &str) -> usize {
+    if topic.ends_with("/state") { 1 } else { 0 }
+}
+
+/// How long a leaving process waits for its peer to leave too, so that the last one out removes
+/// the domain's management segment.
+const LEAVE_GRACE: Duration = Duration::from_millis(300);
+
+/// Called after the process dropped its node: removes the domain's last file once no node is
+/// left (waiting briefly for a peer that is leaving at the same moment). Failures are logged,
+/// never fatal: the resources of live nodes are never touched.
+pub fn leave_domain(config: &Config) {
+    let start = std::time::Instant::now();
+    loop {
+        match remove_domain_if_empty(config) {
+            Ok(true) => return,
+            Ok(false) if start.elapsed() < LEAVE_GRACE => {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Ok(false) => return,
+            Err(e) => {
+                tracing::debug!("iceoryx2: {e}");
+                return;
+            }
+        }
+    }
+}

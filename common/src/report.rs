@@ -1,0 +1,72 @@
+//! What a flight and a process report at the end, in the JSON every subcommand prints.
+
+use serde::{Deserialize, Serialize};
+
+use crate::flight_stats::FlightFigures;
+use crate::histogram::LatencySummary;
+use crate::rt::RtItem;
+
+/// The flight summary of `hil sim` (and of the plant process).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FlightSummary {
+    pub law: String,
+    pub reference: String,
+    pub duration_s: f64,
+    pub plant_rate_hz: f64,
+    pub control_rate_hz: f64,
+    /// Plant integration steps taken.
+    pub steps: u64,
+    #[serde(flatten)]
+    pub figures: FlightFigures,
+    /// Plant steps per second of wall time of the stepping loop alone.
+    pub steps_per_s: f64,
+    pub loop_wall_time_s: f64,
+}
+
+/// How a process loop went: the same figures for the plant, the controller and the bridge.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProcessFigures {
+    pub pid: u32,
+    pub sync: String,
+    pub wait: String,
+    /// Loop iterations (plant: steps; controller: commands published).
+    pub steps: u64,
+    /// Missed deadlines, one per missed tick.
+    pub overruns: u64,
+    pub wake_late_ns: LatencySummary,
+    pub period_ns: LatencySummary,
+    pub step_ns: LatencySummary,
+    /// Controller: State read → RotorCommand written.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compute_ns: Option<LatencySummary>,
+    /// Plant: State published → the RotorCommand answering it received.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency_ns: Option<LatencySummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stale_commands: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stale_states: Option<u64>,
+    /// Samples from another process refused (non-finite or out of range).
+    pub rejected_samples: u64,
+    /// Samples lost, found by gaps in the sequence numbers.
+    pub dropped_samples: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failsafe_entries: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failsafe_exits: Option<u64>,
+    /// Plant: the longest failsafe (ns).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub longest_failsafe_ns: Option<u64>,
+    /// Allocations made by the loop thread after start-up, outside iceoryx2 calls; `None` if
+    /// not counted (the counting allocator is not installed).
+    pub loop_allocations: Option<u64>,
+    /// Allocations made inside iceoryx2 calls by the loop thread (iceoryx2 0.10 allocates a
+    /// reference count per loaned sample: eclipse-iceoryx/iceoryx2#101).
+    pub ipc_allocations: Option<u64>,
+    /// Log rows or events the loop had to drop because a helper thread fell behind.
+    pub dropped_log_rows: u64,
+    /// The real-time settings asked for and what was granted.
+    pub rt: Vec<RtItem>,
+    /// How the loop ended: `completed`, `end-of-run`, `signal`, `diverged`, `peer-lost`.
+    pub ended: String,
+}

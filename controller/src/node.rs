@@ -1,0 +1,489 @@
+//! The controller process: the law stepped on every State the plant publishes, answered with a
+//! RotorCommand over iceoryx2.
+//!
+//! * `lockstep`: answers every requested State, in order; the plant waits for it.
+//! * `triggered`: wakes on each State (the plant's event, or polling with `--wait spin`) and
+//!   answers the newest requested one at once.
+//! * `free`: its own real-time loop at the control rate, answering the newest State.
+//!
+//! A State older than `state_timeout` is stale: it is counted, no command is sent (so the
+//! plant's watchdog sees the silence), and the plant is reported lost until States come back.
+//! The controller stops on the plant's end of run, once it has answered a State at or past its
+//! own `--duration`, on a signal, or with an error when the plant stays silent longer than
+//! `peer_timeout`.
+
+use std::time::Duration;
+
+use hil_common::alloc_count;
+use hil_common::clock::monotonic_ns;
+use hil_common::events::{EventSink, LoopEvent, spawn_logger};
+use hil_common::histogram::LatencyHistogram;
+use hil_common::ipc::{Inbox, IpcError, IpcOptions, Outbox, open_node, remove_stale_resources};
+use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
+use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
+use hil_common::report::ProcessFigures;
+use hil_common::rt::{self, RtError, RtRequest};
+use hil_common::shutdown::Shutdown;
+use hil_common::sync::SyncMode;
+use hil_common::timing::Timing;
+use hil_common::topics::Topics;
+use hil_common::waiting::{Waited, wait_for};
+use thiserror::Error;
+
+use crate::law::Controller;
+
+/// Everything the controller process is run with.
+#[derive(Debug, Clone)]
+pub struct ControllerNodeOptions {
+    pub topics: Topics,
+    pub ipc: IpcOptions,
+    pub sync: SyncMode,
+    pub wait: WaitStrategy,
+    pub rt: RtRequest,
+    pub timing: Timing,
+    /// A State older than this is stale (free and triggered).
+    pub state_timeout: Duration,
+    /// How long to wait for the plant to appear, and the longest silence tolerated after.
+    pub peer_timeout: Duration,
+}
+
+#[derive(Debug, Error)]
+pub enum ControllerNodeError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error(transparent)]
+    Rt(#[from] RtError),
+    #[error(transparent)]
+    Pacer(#[from] PacerError),
+    #[error(
+        "no plant after {waited:.1} s: nothing publishes on `{topic}` (start `hil plant --run-id \
+         {run_id}` with the same --iox2-prefix)"
+    )]
+    NoPlant {
+        waited: f64,
+        topic: String,
+        run_id: String,
+    },
+    #[error(
+        "the plant has been silent for {silent_s:.1} s (--peer-timeout; last plant step \
+         {last_step}): it stalled or died"
+    )]
+    PlantLost { silent_s: f64, last_step: u64 },
+}
+
+/// What the controller reports at the end.
+#[derive(Debug, Clone)]
+pub struct ControllerReport {
+    pub process: ProcessFigures,
+    /// Simulated time of the last State answered.
+    pub last_sim_time: f64,
+}
+
+const EVENT_RING: usize = 1024;
+
+struct Ports {
+    state_in: Inbox<StateMsg>,
+    cmd_out: Outbox<RotorCommand>,
+}
+
+#[derive(Debug, Default)]
+struct Counters {
+    rejected: u64,
+    stale: u64,
+    dropped: u64,
+    plant_session: u64,
+    last_state_seq: Option<u64>,
+}
+
+impl Counters {
+    /// Refuses bad States; follows the plant's session and counts sequence gaps.
+    #[inline]
+    fn admit(&mut self, s: &StateMsg, events: &mut EventSink) -> bool {
+        if let Err(why) = s.check() {
+            self.rejected += 1;
+            events.emit(LoopEvent::Rejected {
+                what: "State",
+                why,
+                total: self.rejected,
+            });
+            return false;
+        }
+        if s.session != self.plant_session {
+            if self.last_state_seq.is_some() {
+                events.emit(LoopEvent::PeerRestarted { peer: "plant" });
+            }
+            self.plant_session = s.session;
+            self.last_state_seq = None;
+        }
+        if let Some(last) = self.last_state_seq {
+            if s.seq <= last {
+                // A replay (history on reconnect) or a rogue publisher: not news.
+                self.stale += 1;
+                events.emit(LoopEvent::Stale {
+                    what: "State",
+                    total: self.stale,
+                });
+                return false;
+            }
+            self.dropped += s.seq - last - 1;
+        }
+        self.last_state_seq = Some(s.seq);
+        true
+    }
+}
+
+struct Loop<'a> {
+    ctl: &'a Controller,
+    opts: &'a ControllerNodeOptions,
+    shutdown: &'a Shutdown,
+    ports: Ports,
+    events: EventSink,
+    c: Counters,
+    session: u64,
+    seq: u64,
+    compute: LatencyHistogram,
+    /// Without a pacer (lockstep, triggered): State published → read, between answers, read →
+    /// sent.
+    wake_late: LatencyHistogram,
+    period: LatencyHistogram,
+    step_time: LatencyHistogram,
+    last_answer_ns: Option<u64>,
+    last_sim_time: f64,
+    /// When the last admitted State was read, and whether the plant counts as lost.
+    last_state_ns: u64,
+    last_step: u64,
+    lost: bool,
+}
+
+/// Runs the controller process until the plant ends the run, a signal arrives or the plant is
+/// lost.
+pub fn run(
+    ctl: &Controller,
+    opts: &ControllerNodeOptions,
+    shutdown: &Shutdown,
+) -> Result<ControllerReport, ControllerNodeError> {
+    let config = opts.ipc.config()?;
+    let cleaned = remove_stale_resources(&config)?;
+    if cleaned.dead_nodes > 0 {
+        tracing::info!(
+            "controller: removed the stale resources of {} dead iceoryx2 node(s) ({} failed)",
+            cleaned.removed,
+            cleaned.failed
+        );
+    }
+    let run_id = opts.topics.run_id.to_string();
+    let node = open_node(&format!("hil-controller-{run_id}"), &config)?;
+    // The State reader first: once the plant sees our command publisher, we must already be
+    // subscribed to what it publishes.
+    let state_in = Inbox::open(&node, &opts.topics.state(), &opts.topics.state_event())?;
+    let cmd_out = Outbox::open(
+        &node,
+        &opts.topics.rotor_cmd(),
+        &opts.topics.rotor_cmd_event(),
+    )?;
+    let (events, logger) = spawn_logger("controller", EVENT_RING);
+    let mut lp = Loop {
+        ctl,
+        opts,
+        shutdown,
+        ports: Ports { state_in, cmd_out },
+        events,
+        c: Counters::default(),
+        session: new_session(),
+        seq: 0,
+        compute: LatencyHistogram::new(),
+        wake_late: LatencyHistogram::new(),
+        period: LatencyHistogram::new(),
+        step_time: LatencyHistogram::new(),
+        last_answer_ns: None,
+        last_sim_time: f64::NAN,
+        last_state_ns: 0,
+        last_step: 0,
+        lost: false,
+    };
+    let waited = lp.wait_for_plant()?;
+    let grant = rt::apply(&opts.rt)?;
+    grant.log();
+    let mut pacer = Pacer::new(PacerConfig::new(opts.timing.control_period_ns(), opts.wait))?;
+    let outcome = if waited {
+        lp.last_state_ns = monotonic_ns();
+        match opts.sync {
+            SyncMode::Free => lp.free(&mut pacer),
+            SyncMode::Lockstep | SyncMode::Triggered => lp.on_states(),
+        }
+    } else {
+        Ok(("signal", None))
+    };
+    let (ended, allocations) = outcome?;
+    let paced = opts.sync == SyncMode::Free;
+    let ps = pacer.stats();
+    let process = ProcessFigures {
+        pid: std::process::id(),
+        sync: opts.sync.to_string(),
+        wait: opts.wait.to_string(),
+        steps: lp.seq,
+        overruns: ps.overruns,
+        wake_late_ns: if paced {
+            ps.wake_late.summary()
+        } else {
+            lp.wake_late.summary()
+        },
+        period_ns: if paced {
+            ps.period.summary()
+        } else {
+            lp.period.summary()
+        },
+        step_ns: if paced {
+            ps.step.summary()
+        } else {
+            lp.step_time.summary()
+        },
+        compute_ns: Some(lp.compute.summary()),
+        latency_ns: None,
+        stale_commands: None,
+        stale_states: Some(lp.c.stale),
+        rejected_samples: lp.c.rejected,
+        dropped_samples: lp.c.dropped,
+        failsafe_entries: None,
+        failsafe_exits: None,
+        longest_failsafe_ns: None,
+        loop_allocations: allocations.filter(|_| alloc_count::installed()),
+        ipc_allocations: allocations
+            .filter(|_| alloc_count::installed())
+            .map(|_| alloc_count::ipc_allocations()),
+        dropped_log_rows: lp.events.dropped(),
+        rt: grant.items.clone(),
+        ended: ended.into(),
+    };
+    let last_sim_time = lp.last_sim_time;
+    logger.finish();
+    drop(lp);
+    drop(grant);
+    drop(node);
+    hil_common::ipc::leave_domain(&config);
+    Ok(ControllerReport {
+        process,
+        last_sim_time,
+    })
+}
+
+impl Loop<'_> {
+    /// Waits until a plant publishes States; false if a signal came first.
+    fn wait_for_plant(&mut self) -> Result<bool, ControllerNodeError> {
+        let start = monotonic_ns();
+        let mut told = false;
+        while self.ports.state_in.writers() == 0 {
+            if self.shutdown.requested() {
+                return Ok(false);
+            }
+            let waited = (monotonic_ns() - start) as f64 / 1e9;
+            if waited > self.opts.peer_timeout.as_secs_f64() {
+                return Err(ControllerNodeError::NoPlant {
+                    waited,
+                    topic: self.opts.topics.state(),
+                    run_id: self.opts.topics.run_id.to_string(),
+                });
+            }
+            if !told {
+                tracing::info!(
+                    "controller: waiting for the plant on `{}` (up to {:.0} s)",
+                    self.opts.topics.state(),
+                    self.opts.peer_timeout.as_secs_f64()
+                );
+                told = true;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        Ok(true)
+    }
+
+    /// Computes and sends the command answering `s`, read at `read_ns`.
+    #[inline]
+    fn answer(&mut self, s: &StateMsg, read_ns: u64) -> Result<(), ControllerNodeError> {
+        let cmd = self.ctl.step(s.sim_time, &s.x, &s.omega);
+        let written_ns = monotonic_ns();
+        let compute_ns = written_ns - read_ns;
+        let mut f = 0;
+        if cmd.saturated {
+            f |= flags::SATURATED;
+        }
+        self.ports.cmd_out.send(RotorCommand {
+            seq: self.seq,
+            session: self.session,
+            sim_time: s.sim_time,
+            publish_ns: written_ns,
+            flags: f,
+            _reserved: 0,
+            omega: cmd.omega,
+            state_seq: s.seq,
+            state_session: s.session,
+            state_publish_ns: s.publish_ns,
+            compute_ns,
+        })?;
+        // Only a lockstep plant waits for the command (sleeping, unless both spin); free and
+        // triggered plants read it on their own clock.
+        if self.opts.sync == SyncMode::Lockstep && self.opts.wait != WaitStrategy::Spin {
+            self.ports.cmd_out.notify()?;
+        }
+        self.seq += 1;
+        self.compute.record(compute_ns);
+        self.last_sim_time = s.sim_time;
+        Ok(())
+    }
+
+    /// The States have started again after the plant was lost.
+    #[inline]
+    fn heard_from_plant(&mut self, s: &StateMsg, now: u64) {
+        if self.lost {
+            self.events.emit(LoopEvent::PeerBack {
+                peer: "plant",
+                silent_ns: now.saturating_sub(self.last_state_ns),
+            });
+            self.lost = false;
+        }
+        self.last_state_ns = now;
+        self.last_step = s.step;
+    }
+
+    /// Silence from the plant: stale past `state_timeout`, an error past `peer_timeout`.
+    #[inline]
+    fn check_silence(&mut self, now: u64) -> Result<(), ControllerNodeError> {
+        let silent = now.saturating_sub(self.last_state_ns);
+        if silent > self.opts.peer_timeout.as_nanos() as u64 {
+            return Err(ControllerNodeError::PlantLost {
+                silent_s: silent as f64 / 1e9,
+                last_step: self.last_step,
+            });
+        }
+        if !self.lost && silent > self.opts.state_timeout.as_nanos() as u64 {
+            self.lost = true;
+            self.c.stale += 1;
+            self.events.emit(LoopEvent::PeerLost {
+                peer: "plant",
+                silent_ns: silent,
+                last_step: self.last_step,
+            });
+        }
+        Ok(())
+    }
+
+    fn done(&self, s: &StateMsg) -> bool {
+        s.flags & flags::END_OF_RUN != 0
+            || s.sim_time >= self.opts.timing.duration_s - 0.5 * self.opts.timing.dt()
+    }
+
+    /// Lockstep and triggered: answer requested States as they come.
+    fn on_states(&mut self) -> Result<(&'static str, Option<u64>), ControllerNodeError> {
+        let lockstep = self.opts.sync == SyncMode::Lockstep;
+        // Lockstep answers every request in order; triggered only the newest one it has.
+        let window = if lockstep {
+            0
+        } else {
+            self.opts.state_timeout.as_nanos() as u64
+        };
+        let timeout = if lockstep {
+            self.opts.peer_timeout
+        } else {
+            self.opts.state_timeout
+        };
+        alloc_count::arm();
+        loop {
+            let (ports, c, events) = (&self.ports, &mut self.c, &mut self.events);
+            let got = wait_for(
+                &ports.state_in,
+                self.opts.wait,
+                timeout.as_nanos() as u64,
+                self.shutdown,
+                |s| c.admit(s, events),
+            )?;
+            let mut s = match got {
+                Waited::Got(s) => s,
+                Waited::TimedOut => {
+                    self.check_silence(monotonic_ns())?;
+                    continue;
+                }
+                Waited::Interrupted => return Ok(("signal", Some(alloc_count::disarm()))),
+            };
+            if !lockstep {
+                // Triggered: skip to the newest State already there (newest-sample semantics).
+                while let Some(next) = self.ports.state_in.receive()? {
+                    if self.c.admit(&next, &mut self.events) {
+                        s = next;
+                    }
+                }
+            }
+            let read_ns = monotonic_ns();
+            self.heard_from_plant(&s, read_ns);
+            let fresh = window == 0 || read_ns.saturating_sub(s.publish_ns) <= window;
+            if s.flags & flags::REQUEST != 0 && fresh {
+                self.wake_late.record(read_ns.saturating_sub(s.publish_ns));
+                if let Some(prev) = self.last_answer_ns {
+                    self.period.record(read_ns - prev);
+                }
+                self.last_answer_ns = Some(read_ns);
+                self.answer(&s, read_ns)?;
+                self.step_time.record(monotonic_ns() - read_ns);
+            } else if !fresh {
+                self.c.stale += 1;
+            }
+            if self.done(&s) {
+                let ended = if s.flags & flags::END_OF_RUN != 0 {
+                    "end-of-run"
+                } else {
+                    "completed"
+                };
+                return Ok((ended, Some(alloc_count::disarm())));
+            }
+        }
+    }
+
+    /// Free: a real-time loop at the control rate on the newest State.
+    fn free(
+        &mut self,
+        pacer: &mut Pacer,
+    ) -> Result<(&'static str, Option<u64>), ControllerNodeError> {
+        let stale_ns = self.opts.state_timeout.as_nanos() as u64;
+        let mut answered: Option<(u64, u64)> = None;
+        pacer.start();
+        alloc_count::arm();
+        loop {
+            let now = pacer.wait().woke_ns;
+            let mut newest: Option<StateMsg> = None;
+            while let Some(s) = self.ports.state_in.receive()? {
+                if self.c.admit(&s, &mut self.events) {
+                    newest = Some(s);
+                }
+            }
+            if let Some(s) = newest {
+                let read_ns = monotonic_ns();
+                self.heard_from_plant(&s, read_ns);
+                if read_ns.saturating_sub(s.publish_ns) > stale_ns {
+                    self.c.stale += 1;
+                } else if answered != Some((s.session, s.seq)) {
+                    self.answer(&s, read_ns)?;
+                    answered = Some((s.session, s.seq));
+                }
+                if self.done(&s) {
+                    let ended = if s.flags & flags::END_OF_RUN != 0 {
+                        "end-of-run"
+                    } else {
+                        "completed"
+                    };
+                    pacer.finish_step();
+                    return Ok((ended, Some(alloc_count::disarm())));
+                }
+            } else {
+                self.check_silence(now)?;
+            }
+            pacer.finish_step();
+            if self.shutdown.requested() {
+                return Ok(("signal", Some(alloc_count::disarm())));
+            }
+        }
+    }
+}
+
+/// The default state timeout: three control periods (at least 1 ms).
+pub fn default_state_timeout(timing: &Timing, _wait: WaitStrategy) -> Duration {
+    Duration::from_nanos((3 * timing.control_period_ns()).max(1_000_000))
+}

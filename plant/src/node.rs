@@ -1,0 +1,655 @@
+//! The plant process: the plant stepped in a fixed-rate loop, publishing State and taking
+//! RotorCommand over iceoryx2, with a watchdog on the commands.
+//!
+//! * `lockstep`: the plant is the clock. It publishes State k, waits for the command answering
+//!   it (control ticks only), integrates one step: the trajectory of `hil sim`, bit for bit.
+//!   Flat out, or paced at real time.
+//! * `free`, `triggered`: a real-time loop at the plant rate that holds the newest command. No
+//!   fresh command for `cmd_timeout` puts the plant in failsafe (`hold` the last command, or
+//!   `zero` the rotors) until fresh commands come back.
+//!
+//! The loop allocates nothing, locks nothing and logs nothing: events go to a logger thread and
+//! log rows to a writer thread, through wait-free rings.
+
+use std::path::PathBuf;
+use std::str::FromStr;
+use std::time::Duration;
+
+use hil_common::alloc_count;
+use hil_common::clock::monotonic_ns;
+use hil_common::events::{EventSink, LoopEvent, spawn_logger};
+use hil_common::flight_stats::FlightStats;
+use hil_common::histogram::LatencyHistogram;
+use hil_common::ipc::{Inbox, IpcError, IpcOptions, Outbox, open_node, remove_stale_resources};
+use hil_common::log_writer::{RowSink, spawn_writer};
+use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
+use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
+use hil_common::reference::Reference;
+use hil_common::report::{FlightSummary, ProcessFigures};
+use hil_common::rt::{self, RtError, RtRequest};
+use hil_common::runlog::{RunLogError, RunRow};
+use hil_common::shutdown::Shutdown;
+use hil_common::sync::SyncMode;
+use hil_common::timing::Timing;
+use hil_common::topics::Topics;
+use hil_common::waiting::{Waited, wait_for};
+use thiserror::Error;
+
+use crate::plant::{Plant, PlantError, PlantOptions};
+use crate::{Disturbance, Params, state};
+
+/// What the plant does without fresh commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FailsafeMode {
+    /// Keep the last command (zero-order hold).
+    #[default]
+    Hold,
+    /// Stop the rotors.
+    Zero,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("unknown failsafe `{0}`: expected hold or zero")]
+pub struct UnknownFailsafe(pub String);
+
+impl FromStr for FailsafeMode {
+    type Err = UnknownFailsafe;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "hold" => Ok(Self::Hold),
+            "zero" => Ok(Self::Zero),
+            other => Err(UnknownFailsafe(other.to_owned())),
+        }
+    }
+}
+
+/// Where the run log goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogOptions {
+    pub path: PathBuf,
+    pub decimate: u64,
+}
+
+/// Everything the plant process is run with.
+#[derive(Debug, Clone)]
+pub struct PlantNodeOptions {
+    pub topics: Topics,
+    pub ipc: IpcOptions,
+    pub sync: SyncMode,
+    /// Lockstep only: pace the steps at the plant rate instead of flat out.
+    pub realtime: bool,
+    pub wait: WaitStrategy,
+    pub rt: RtRequest,
+    pub params: Params,
+    pub disturbance: Disturbance,
+    pub reference: Reference,
+    pub timing: Timing,
+    /// The law the controller flies, for the summary.
+    pub law: String,
+    /// No fresh command for this long: failsafe (free, triggered) or an error (lockstep).
+    pub cmd_timeout: Duration,
+    pub failsafe: FailsafeMode,
+    /// How long to wait for the controller to appear.
+    pub peer_timeout: Duration,
+    pub log: Option<LogOptions>,
+}
+
+#[derive(Debug, Error)]
+pub enum PlantNodeError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    #[error(transparent)]
+    Log(#[from] RunLogError),
+    #[error(transparent)]
+    Rt(#[from] RtError),
+    #[error(transparent)]
+    Pacer(#[from] PacerError),
+    #[error(
+        "no controller after {waited:.1} s: nothing publishes on `{topic}` (start `hil controller \
+         --run-id {run_id}` with the same --iox2-prefix)"
+    )]
+    NoController {
+        waited: f64,
+        topic: String,
+        run_id: String,
+    },
+    #[error(
+        "lockstep: no RotorCommand answering State {seq} (plant step {step}, t = {sim_time:.3} s) \
+         within {waited_ms} ms (--cmd-timeout): the controller stalled or died"
+    )]
+    LockstepTimeout {
+        seq: u64,
+        step: u64,
+        sim_time: f64,
+        waited_ms: u64,
+    },
+}
+
+/// What the plant reports at the end of its run.
+#[derive(Debug, Clone)]
+pub struct PlantReport {
+    pub summary: FlightSummary,
+    pub process: ProcessFigures,
+    /// Rows written to the run log.
+    pub log_rows: Option<u64>,
+}
+
+/// Rows the log ring holds: 60 s at 1 kHz, so a writer stalled by the disk loses nothing.
+const LOG_RING_ROWS: usize = 60_000;
+const EVENT_RING: usize = 1024;
+/// How often the unarmed plant republishes State 0 while it waits for the first command.
+const ARMING_REPUBLISH: Duration = Duration::from_millis(10);
+
+/// Counters of the loop, apart from the ports so that a closure may count while a port waits.
+#[derive(Debug, Default)]
+struct Counters {
+    rejected: u64,
+    stale: u64,
+    dropped: u64,
+    failsafe_entries: u64,
+    failsafe_exits: u64,
+    longest_failsafe_ns: u64,
+    last_cmd_session: u64,
+    last_cmd_seq: Option<u64>,
+}
+
+impl Counters {
+    /// Refuses bad or stale commands; counts gaps in a controller session's sequence.
+    #[inline]
+    fn admit(&mut self, c: &RotorCommand, session: u64, events: &mut EventSink) -> bool {
+        if let Err(why) = c.check() {
+            self.rejected += 1;
+            events.emit(LoopEvent::Rejected {
+                what: "RotorCommand",
+                why,
+                total: self.rejected,
+            });
+            return false;
+        }
+        if c.state_session != session {
+            self.stale += 1;
+            events.emit(LoopEvent::Stale {
+                what: "RotorCommand (another plant's)",
+                total: self.stale,
+            });
+            return false;
+        }
+        if c.session != self.last_cmd_session {
+            if self.last_cmd_seq.is_some() {
+                events.emit(LoopEvent::PeerRestarted { peer: "controller" });
+            }
+            self.last_cmd_session = c.session;
+        } else if let Some(last) = self.last_cmd_seq
+            && c.seq > last + 1
+        {
+            self.dropped += c.seq - last - 1;
+        }
+        self.last_cmd_seq = Some(c.seq);
+        true
+    }
+}
+
+struct Ports {
+    state_out: Outbox<StateMsg>,
+    cmd_in: Inbox<RotorCommand>,
+}
+
+struct Loop<'a> {
+    opts: &'a PlantNodeOptions,
+    shutdown: &'a Shutdown,
+    ports: Ports,
+    plant: Plant,
+    stats: FlightStats,
+    rows: Option<RowSink>,
+    events: EventSink,
+    c: Counters,
+    session: u64,
+    seq: u64,
+    latency: LatencyHistogram,
+    /// Used when no pacer runs (lockstep flat out).
+    period: LatencyHistogram,
+    step_time: LatencyHistogram,
+}
+
+/// Runs the plant process until the flight ends, a signal arrives or the peer fails.
+pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, PlantNodeError> {
+    let config = opts.ipc.config()?;
+    let cleaned = remove_stale_resources(&config)?;
+    if cleaned.dead_nodes > 0 {
+        tracing::info!(
+            "plant: removed the stale resources of {} dead iceoryx2 node(s) ({} failed)",
+            cleaned.removed,
+            cleaned.failed
+        );
+    }
+    let run_id = opts.topics.run_id.to_string();
+    let node = open_node(&format!("hil-plant-{run_id}"), &config)?;
+    let ports = Ports {
+        state_out: Outbox::open(&node, &opts.topics.state(), &opts.topics.state_event())?,
+        cmd_in: Inbox::open(
+            &node,
+            &opts.topics.rotor_cmd(),
+            &opts.topics.rotor_cmd_event(),
+        )?,
+    };
+    let start = opts.reference.start();
+    let plant = Plant::new(
+        opts.params,
+        PlantOptions {
+            dt: opts.timing.dt(),
+            initial: state::at_rest(start.p[0], start.p[1], start.p[2], start.psi),
+            disturbance: opts.disturbance,
+        },
+    )?;
+    let (rows, writer) = match &opts.log {
+        Some(log) => {
+            let (mut sink, writer) = spawn_writer(&log.path, log.decimate, LOG_RING_ROWS)?;
+            // Flat out, the loop has no deadline to keep and may wait for the writer.
+            sink.wait_when_full(opts.sync == SyncMode::Lockstep && !opts.realtime);
+            (Some(sink), Some(writer))
+        }
+        None => (None, None),
+    };
+    let (events, logger) = spawn_logger("plant", EVENT_RING);
+
+    let waited = wait_for_controller(&ports, opts, shutdown)?;
+    if waited.is_none() {
+        tracing::info!("plant: stopped by a signal before the controller came");
+    }
+    let grant = rt::apply(&opts.rt)?;
+    grant.log();
+
+    let mut lp = Loop {
+        opts,
+        shutdown,
+        ports,
+        plant,
+        stats: FlightStats::new(opts.timing.duration_s),
+        rows,
+        events,
+        c: Counters::default(),
+        session: new_session(),
+        seq: 0,
+        latency: LatencyHistogram::new(),
+        period: LatencyHistogram::new(),
+        step_time: LatencyHistogram::new(),
+    };
+    let mut pacer = Pacer::new(PacerConfig::new(opts.timing.period_ns(), opts.wait))?;
+    let started = monotonic_ns();
+    let (ended, allocations) = if waited.is_none() {
+        ("signal", None)
+    } else {
+        match opts.sync {
+            SyncMode::Lockstep => lp.lockstep(opts.realtime.then_some(&mut pacer))?,
+            SyncMode::Free | SyncMode::Triggered => lp.free(&mut pacer)?,
+        }
+    };
+    let wall = (monotonic_ns() - started) as f64 / 1e9;
+
+    let dropped_rows = lp.rows.as_ref().map_or(0, RowSink::dropped) + lp.events.dropped();
+    drop(lp.rows.take());
+    let log_rows = writer.map(|w| w.finish()).transpose()?;
+    let paced = opts.sync != SyncMode::Lockstep || opts.realtime;
+    let ps = pacer.stats();
+    let steps = lp.plant.steps();
+    let process = ProcessFigures {
+        pid: std::process::id(),
+        sync: opts.sync.to_string(),
+        wait: opts.wait.to_string(),
+        steps,
+        overruns: ps.overruns,
+        wake_late_ns: ps.wake_late.summary(),
+        period_ns: if paced {
+            ps.period.summary()
+        } else {
+            lp.period.summary()
+        },
+        step_ns: if paced {
+            ps.step.summary()
+        } else {
+            lp.step_time.summary()
+        },
+        compute_ns: None,
+        latency_ns: Some(lp.latency.summary()),
+        stale_commands: Some(lp.c.stale),
+        stale_states: None,
+        rejected_samples: lp.c.rejected,
+        dropped_samples: lp.c.dropped,
+        failsafe_entries: Some(lp.c.failsafe_entries),
+        failsafe_exits: Some(lp.c.failsafe_exits),
+        longest_failsafe_ns: Some(lp.c.longest_failsafe_ns),
+        loop_allocations: allocations.filter(|_| alloc_count::installed()),
+        ipc_allocations: allocations
+            .filter(|_| alloc_count::installed())
+            .map(|_| alloc_count::ipc_allocations()),
+        dropped_log_rows: dropped_rows,
+        rt: grant.items.clone(),
+        ended: ended.into(),
+    };
+    let summary = FlightSummary {
+        law: opts.law.clone(),
+        reference: opts.reference.name().to_owned(),
+        duration_s: opts.timing.duration_s,
+        plant_rate_hz: opts.timing.plant_rate_hz,
+        control_rate_hz: opts.timing.control_rate_hz,
+        steps,
+        figures: lp.stats.figures(),
+        steps_per_s: steps as f64 / wall,
+        loop_wall_time_s: wall,
+    };
+    logger.finish();
+    drop(lp);
+    drop(grant);
+    drop(node);
+    hil_common::ipc::leave_domain(&config);
+    Ok(PlantReport {
+        summary,
+        process,
+        log_rows,
+    })
+}
+
+/// Waits until a controller publishes commands on this run; `None` if a signal came first.
+fn wait_for_controller(
+    ports: &Ports,
+    opts: &PlantNodeOptions,
+    shutdown: &Shutdown,
+) -> Result<Option<()>, PlantNodeError> {
+    let start = monotonic_ns();
+    let mut told = false;
+    while ports.cmd_in.writers() == 0 {
+        if shutdown.requested() {
+            return Ok(None);
+        }
+        let waited = (monotonic_ns() - start) as f64 / 1e9;
+        if waited > opts.peer_timeout.as_secs_f64() {
+            return Err(PlantNodeError::NoController {
+                waited,
+                topic: opts.topics.rotor_cmd(),
+                run_id: opts.topics.run_id.to_string(),
+            });
+        }
+        if !told {
+            tracing::info!(
+                "plant: waiting for the controller on `{}` (up to {:.0} s)",
+                opts.topics.rotor_cmd(),
+                opts.peer_timeout.as_secs_f64()
+            );
+            told = true;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    Ok(Some(()))
+}
+
+impl Loop<'_> {
+    /// Publishes the State of the current step, written in place into a loaned sample.
+    #[inline]
+    fn publish(&mut self, extra_flags: u32) -> Result<u64, PlantNodeError> {
+        let k = self.plant.steps();
+        let request = k.is_multiple_of(self.opts.timing.ratio);
+        let mut f = extra_flags;
+        if request {
+            f |= flags::REQUEST;
+        }
+        if k >= self.opts.timing.steps {
+            f |= flags::END_OF_RUN;
+        }
+        if self.opts.sync == SyncMode::Lockstep {
+            f |= flags::LOCKSTEP;
+        }
+        let seq = self.seq;
+        self.ports.state_out.send(StateMsg {
+            seq,
+            session: self.session,
+            step: k,
+            sim_time: self.plant.time(),
+            publish_ns: monotonic_ns(),
+            flags: f,
+            _reserved: 0,
+            x: *self.plant.state(),
+            omega: *self.plant.rotor_speeds(),
+        })?;
+        // The event (a syscall) is for a controller that sleeps until the State comes: in
+        // lockstep and triggered, unless both spin. A free controller reads on its own clock.
+        if self.opts.sync != SyncMode::Free && self.opts.wait != WaitStrategy::Spin {
+            self.ports.state_out.notify()?;
+        }
+        self.seq += 1;
+        Ok(seq)
+    }
+
+    #[inline]
+    fn apply(&mut self, c: &RotorCommand) {
+        // Checked by `admit`: finite and in range, so the plant takes it.
+        let _ = self.plant.set_rotor_command(c.omega);
+        self.stats.control_update(c.flags & flags::SATURATED != 0);
+    }
+
+    /// The figures and the log row of the current step; true if the flight has blown up.
+    #[inline]
+    fn record(&mut self) -> bool {
+        let t = self.plant.time();
+        let r = self.opts.reference.sample(t);
+        self.stats
+            .record(t, self.plant.state(), &r, self.plant.rotor_speeds());
+        if let Some(rows) = &mut self.rows {
+            rows.push(
+                self.plant.steps(),
+                RunRow {
+                    t,
+                    state: *self.plant.state(),
+                    reference: [r.p[0], r.p[1], r.p[2], r.psi],
+                    u: *self.plant.inputs(),
+                    w: *self.plant.rotor_speeds(),
+                },
+            );
+        }
+        if self.plant.has_diverged() {
+            self.stats.diverged(t);
+            return true;
+        }
+        false
+    }
+
+    /// The lockstep loop. Returns how it ended and the loop's allocations.
+    fn lockstep(
+        &mut self,
+        mut pacer: Option<&mut Pacer>,
+    ) -> Result<(&'static str, Option<u64>), PlantNodeError> {
+        let timeout_ns = self.opts.cmd_timeout.as_nanos() as u64;
+        let mut ended = "completed";
+        let mut last_start: Option<u64> = None;
+        if let Some(p) = pacer.as_deref_mut() {
+            p.start();
+        }
+        alloc_count::arm();
+        loop {
+            if let Some(p) = pacer.as_deref_mut() {
+                p.wait();
+            }
+            let iter_start = monotonic_ns();
+            if let Some(prev) = last_start {
+                self.period.record(iter_start - prev);
+            }
+            last_start = Some(iter_start);
+            let k = self.plant.steps();
+            let seq = self.publish(0)?;
+            if k.is_multiple_of(self.opts.timing.ratio) {
+                let (session, ports, c, events) =
+                    (self.session, &self.ports, &mut self.c, &mut self.events);
+                let got = wait_for(
+                    &ports.cmd_in,
+                    self.opts.wait,
+                    timeout_ns,
+                    self.shutdown,
+                    |m| c.admit(m, session, events) && m.state_seq == seq,
+                )?;
+                match got {
+                    Waited::Got(cmd) => {
+                        self.latency
+                            .record(monotonic_ns().saturating_sub(cmd.state_publish_ns));
+                        self.apply(&cmd);
+                    }
+                    Waited::TimedOut => {
+                        alloc_count::disarm();
+                        return Err(PlantNodeError::LockstepTimeout {
+                            seq,
+                            step: k,
+                            sim_time: self.plant.time(),
+                            waited_ms: timeout_ns / 1_000_000,
+                        });
+                    }
+                    Waited::Interrupted => {
+                        self.publish(flags::END_OF_RUN)?;
+                        ended = "signal";
+                        break;
+                    }
+                }
+            }
+            if self.record() {
+                self.publish(flags::END_OF_RUN | flags::DIVERGED)?;
+                ended = "diverged";
+                break;
+            }
+            if k >= self.opts.timing.steps {
+                break;
+            }
+            self.plant.step();
+            self.step_time.record(monotonic_ns() - iter_start);
+            if let Some(p) = pacer.as_deref_mut() {
+                p.finish_step();
+            }
+            if self.shutdown.requested() {
+                self.publish(flags::END_OF_RUN)?;
+                ended = "signal";
+                break;
+            }
+        }
+        Ok((ended, Some(alloc_count::disarm())))
+    }
+
+    /// The real-time loop of `free` and `triggered`.
+    fn free(&mut self, pacer: &mut Pacer) -> Result<(&'static str, Option<u64>), PlantNodeError> {
+        let timeout_ns = self.opts.cmd_timeout.as_nanos() as u64;
+        // Unarmed until the controller answers: republish State 0 until a command comes.
+        let first = loop {
+            let seq = self.publish(0)?;
+            let (session, ports, c, events) =
+                (self.session, &self.ports, &mut self.c, &mut self.events);
+            let got = wait_for(
+                &ports.cmd_in,
+                WaitStrategy::Sleep,
+                ARMING_REPUBLISH.as_nanos() as u64,
+                self.shutdown,
+                |m| c.admit(m, session, events) && m.state_seq <= seq,
+            )?;
+            match got {
+                Waited::Got(cmd) => break cmd,
+                Waited::Interrupted => return Ok(("signal", None)),
+                Waited::TimedOut => {
+                    if self.ports.cmd_in.writers() == 0 {
+                        return Err(PlantNodeError::NoController {
+                            waited: 0.0,
+                            topic: self.opts.topics.rotor_cmd(),
+                            run_id: self.opts.topics.run_id.to_string(),
+                        });
+                    }
+                }
+            }
+        };
+        self.apply(&first);
+        let mut last_fresh = monotonic_ns();
+        let mut last_applied_state = first.state_seq;
+        let mut failsafe_since: Option<u64> = None;
+        let mut ended = "completed";
+
+        pacer.start();
+        alloc_count::arm();
+        loop {
+            let now = pacer.wait().woke_ns;
+            // The newest fresh command wins; older and foreign ones are counted, not applied.
+            let mut fresh: Option<RotorCommand> = None;
+            while let Some(cmd) = self.ports.cmd_in.receive()? {
+                if !self.c.admit(&cmd, self.session, &mut self.events) {
+                    continue;
+                }
+                let too_old = now.saturating_sub(cmd.publish_ns) > timeout_ns;
+                if cmd.state_seq < last_applied_state || too_old {
+                    self.c.stale += 1;
+                    self.events.emit(LoopEvent::Stale {
+                        what: "RotorCommand",
+                        total: self.c.stale,
+                    });
+                    continue;
+                }
+                self.latency
+                    .record(now.saturating_sub(cmd.state_publish_ns));
+                fresh = Some(cmd);
+            }
+            match (fresh, failsafe_since) {
+                (Some(cmd), since) => {
+                    if let Some(since) = since {
+                        let lasted = now - since;
+                        self.c.failsafe_exits += 1;
+                        self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(lasted);
+                        self.events.emit(LoopEvent::FailsafeLeft {
+                            sim_time: self.plant.time(),
+                            lasted_ns: lasted,
+                        });
+                        failsafe_since = None;
+                    }
+                    last_fresh = now;
+                    last_applied_state = cmd.state_seq;
+                    self.apply(&cmd);
+                }
+                (None, None) if now - last_fresh > timeout_ns => {
+                    failsafe_since = Some(now);
+                    self.c.failsafe_entries += 1;
+                    let zero = self.opts.failsafe == FailsafeMode::Zero;
+                    if zero {
+                        let _ = self.plant.set_rotor_command([0.0; 4]);
+                    }
+                    self.events.emit(LoopEvent::FailsafeEntered {
+                        sim_time: self.plant.time(),
+                        silent_ns: now - last_fresh,
+                        zero,
+                    });
+                }
+                (None, Some(since)) => {
+                    self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(now - since);
+                }
+                (None, None) => {}
+            }
+            let diverged = self.record();
+            let k = self.plant.steps();
+            let fs = if failsafe_since.is_some() {
+                flags::FAILSAFE
+            } else {
+                0
+            };
+            if diverged {
+                self.publish(fs | flags::END_OF_RUN | flags::DIVERGED)?;
+                ended = "diverged";
+                break;
+            }
+            self.publish(fs)?;
+            if k >= self.opts.timing.steps {
+                break;
+            }
+            self.plant.step();
+            pacer.finish_step();
+            if self.shutdown.requested() {
+                self.publish(fs | flags::END_OF_RUN)?;
+                ended = "signal";
+                break;
+            }
+        }
+        if let Some(since) = failsafe_since {
+            self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(monotonic_ns() - since);
+        }
+        Ok((ended, Some(alloc_count::disarm())))
+    }
+}

@@ -1,0 +1,72 @@
+//! `hil controller`: the controller process.
+
+use std::time::Duration;
+
+use clap::Args;
+use hil_common::shutdown::Shutdown;
+use hil_controller::node::{self, ControllerNodeOptions, default_state_timeout};
+
+use super::flight_args::FlightArgs;
+use super::process_args::{RtArgs, RunArgs, seconds};
+use super::report::{controller_json, loop_table};
+use super::{Failure, input, runtime};
+
+/// Run the controller process: the law answering every State of the plant with a
+/// RotorCommand over iceoryx2 shared memory.
+#[derive(Debug, Args)]
+#[command(after_help = "Examples (two shells, the same options):\n  \
+    hil plant --sync lockstep --out run.csv      # shell 1\n  \
+    hil controller --sync lockstep               # shell 2\n  \
+    hil controller --law fl --sync triggered --wait spin --cpu 1 --json")]
+pub struct ControllerArgs {
+    #[command(flatten)]
+    pub flight: FlightArgs,
+    #[command(flatten)]
+    pub run: RunArgs,
+    #[command(flatten)]
+    pub rt: RtArgs,
+    /// A State older than this is stale (s): counted and not answered, and the plant is
+    /// reported lost. Default: 3 control periods.
+    #[arg(long, value_name = "S", value_parser = seconds)]
+    pub state_timeout: Option<f64>,
+    /// Print only the figures, as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn options(
+    args: &ControllerArgs,
+) -> Result<(hil_controller::Controller, ControllerNodeOptions), Failure> {
+    let flight = args.flight.flight()?;
+    let controller = flight.controller().map_err(input)?;
+    let wait = args.run.wait.into();
+    let state_timeout = match args.state_timeout {
+        Some(s) => Duration::from_secs_f64(s),
+        None => default_state_timeout(&flight.timing, wait),
+    };
+    let opts = ControllerNodeOptions {
+        topics: args.run.topics(),
+        ipc: args.run.ipc(),
+        sync: args.run.sync.into(),
+        wait,
+        rt: args.rt.request(wait),
+        timing: flight.timing,
+        state_timeout,
+        peer_timeout: args.run.peer_timeout(),
+    };
+    Ok((controller, opts))
+}
+
+pub fn run(args: ControllerArgs) -> Result<(), Failure> {
+    let (controller, opts) = options(&args)?;
+    opts.ipc.config().map_err(input)?;
+    let shutdown = Shutdown::on_signals().map_err(runtime)?;
+    let report = node::run(&controller, &opts, &shutdown).map_err(runtime)?;
+    if args.json {
+        let v = controller_json(controller.kind().name(), &report);
+        println!("{}", serde_json::to_string_pretty(&v).map_err(runtime)?);
+    } else {
+        print!("{}", loop_table(&[("controller", &report.process)]));
+    }
+    Ok(())
+}

@@ -1,0 +1,113 @@
+//! `hil plant`: the plant process.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::{Args, ValueEnum};
+use hil_common::shutdown::Shutdown;
+use hil_common::sync::SyncMode;
+use hil_plant::node::{self, FailsafeMode, LogOptions, PlantNodeOptions};
+
+use super::flight_args::FlightArgs;
+use super::process_args::{RtArgs, RunArgs, seconds};
+use super::report::{loop_table, plant_json};
+use super::sim::summary_table;
+use super::{Failure, input, runtime};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FailsafeArg {
+    /// Keep the last command.
+    Hold,
+    /// Stop the rotors.
+    Zero,
+}
+
+/// Run the plant process: the quadrotor in a fixed-rate loop, publishing State and taking
+/// RotorCommand over iceoryx2 shared memory.
+#[derive(Debug, Args)]
+#[command(after_help = "Examples (two shells, the same options):\n  \
+    hil plant --sync lockstep --out run.csv      # shell 1\n  \
+    hil controller --sync lockstep               # shell 2\n  \
+    hil plant --law fl --cpu 0 --cmd-timeout 0.005 --failsafe zero --json")]
+pub struct PlantArgs {
+    #[command(flatten)]
+    pub flight: FlightArgs,
+    #[command(flatten)]
+    pub run: RunArgs,
+    #[command(flatten)]
+    pub rt: RtArgs,
+    /// Lockstep: pace the steps at the plant rate instead of flat out.
+    #[arg(long)]
+    pub realtime: bool,
+    /// No fresh RotorCommand for this long (s): failsafe (free, triggered) or an error
+    /// (lockstep). Default: 3 control periods; 2 s in lockstep.
+    #[arg(long, value_name = "S", value_parser = seconds)]
+    pub cmd_timeout: Option<f64>,
+    /// What the rotors do in failsafe.
+    #[arg(long, value_enum, default_value = "hold")]
+    pub failsafe: FailsafeArg,
+    /// Write the run log (the CSV of `hil sim`) here.
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// Keep every Nth plant step in the log.
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub decimate: u64,
+    /// Print only the summary, as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The lockstep command timeout when none is given: long enough for a scheduler hiccup on a
+/// shared machine, short enough to notice a dead controller.
+const LOCKSTEP_CMD_TIMEOUT: Duration = Duration::from_secs(2);
+
+pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
+    let flight = args.flight.flight()?;
+    let sync: SyncMode = args.run.sync.into();
+    let cmd_timeout = match args.cmd_timeout {
+        Some(s) => Duration::from_secs_f64(s),
+        None if sync == SyncMode::Lockstep => LOCKSTEP_CMD_TIMEOUT,
+        None => Duration::from_nanos(3 * flight.timing.control_period_ns()),
+    };
+    let wait = args.run.wait.into();
+    Ok(PlantNodeOptions {
+        topics: args.run.topics(),
+        ipc: args.run.ipc(),
+        sync,
+        realtime: args.realtime,
+        wait,
+        rt: args.rt.request(wait),
+        params: flight.config.params,
+        disturbance: flight.config.disturbance,
+        reference: flight.reference,
+        timing: flight.timing,
+        law: flight.law.to_string(),
+        cmd_timeout,
+        failsafe: match args.failsafe {
+            FailsafeArg::Hold => FailsafeMode::Hold,
+            FailsafeArg::Zero => FailsafeMode::Zero,
+        },
+        peer_timeout: args.run.peer_timeout(),
+        log: args.out.clone().map(|path| LogOptions {
+            path,
+            decimate: args.decimate,
+        }),
+    })
+}
+
+pub fn run(args: PlantArgs) -> Result<(), Failure> {
+    let opts = options(&args)?;
+    opts.ipc.config().map_err(input)?;
+    let shutdown = Shutdown::on_signals().map_err(runtime)?;
+    let report = node::run(&opts, &shutdown).map_err(runtime)?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&plant_json(&report)).map_err(runtime)?
+        );
+    } else {
+        print!("{}", summary_table(&report.summary));
+        print!("{}", loop_table(&[("plant", &report.process)]));
+    }
+    Ok(())
+}

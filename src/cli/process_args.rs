@@ -1,0 +1,144 @@
+//! Options of the two processes (`hil plant`, `hil controller`) and of `hil run`, which passes
+//! them on: where the run lives, how the loops keep time, what real-time settings to ask for.
+
+use std::time::Duration;
+
+use clap::{Args, ValueEnum};
+use hil_common::ipc::{DEFAULT_PREFIX, IpcOptions};
+use hil_common::pacer::WaitStrategy;
+use hil_common::rt::RtRequest;
+use hil_common::sync::SyncMode;
+use hil_common::topics::{RunId, Topics};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SyncArg {
+    /// The plant is the clock: bit for bit the trajectory of `hil sim`.
+    Lockstep,
+    /// Two independent real-time loops, newest-sample semantics.
+    Free,
+    /// The controller wakes on each State and answers at once.
+    Triggered,
+}
+
+impl From<SyncArg> for SyncMode {
+    fn from(s: SyncArg) -> Self {
+        match s {
+            SyncArg::Lockstep => SyncMode::Lockstep,
+            SyncArg::Free => SyncMode::Free,
+            SyncArg::Triggered => SyncMode::Triggered,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum WaitArg {
+    /// clock_nanosleep to each deadline.
+    Sleep,
+    /// clock_nanosleep to the deadline minus a margin, then spin.
+    Hybrid,
+    /// Busy-wait (refused under SCHED_FIFO while RT throttling is on).
+    Spin,
+}
+
+impl From<WaitArg> for WaitStrategy {
+    fn from(w: WaitArg) -> Self {
+        match w {
+            WaitArg::Sleep => WaitStrategy::Sleep,
+            WaitArg::Hybrid => WaitStrategy::Hybrid,
+            WaitArg::Spin => WaitStrategy::Spin,
+        }
+    }
+}
+
+fn run_id(s: &str) -> Result<RunId, String> {
+    s.parse()
+        .map_err(|e: hil_common::topics::BadRunId| e.to_string())
+}
+
+/// A positive, finite number of seconds.
+pub fn seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of seconds"))?;
+    if v.is_finite() && v > 0.0 && v < 1e7 {
+        Ok(v)
+    } else {
+        Err(format!("`{s}` must be a finite number of seconds > 0"))
+    }
+}
+
+/// Where a run lives: the same for both processes of a run.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// The run's topics are `hil/<RUN_ID>/state` and `hil/<RUN_ID>/rotor_cmd`.
+    #[arg(long, default_value = "default", value_parser = run_id)]
+    pub run_id: RunId,
+    /// iceoryx2 file prefix (its domain): runs with different prefixes never meet.
+    #[arg(long, default_value = DEFAULT_PREFIX, value_name = "PREFIX")]
+    pub iox2_prefix: String,
+    /// iceoryx2 folder (default: iceoryx2's own, /tmp/iceoryx2).
+    #[arg(long, value_name = "DIR")]
+    pub iox2_root: Option<String>,
+    /// How the plant and the controller keep time with each other.
+    #[arg(long, value_enum, default_value = "free")]
+    pub sync: SyncArg,
+    /// How a loop waits for its next deadline (and, in lockstep, for its peer).
+    #[arg(long, value_enum, default_value = "hybrid")]
+    pub wait: WaitArg,
+    /// How long to wait for the peer process to appear (s).
+    #[arg(long, default_value = "30", value_name = "S", value_parser = seconds)]
+    pub peer_timeout: f64,
+}
+
+impl RunArgs {
+    pub fn topics(&self) -> Topics {
+        Topics::new(self.run_id.clone())
+    }
+    pub fn ipc(&self) -> IpcOptions {
+        IpcOptions {
+            prefix: self.iox2_prefix.clone(),
+            root: self.iox2_root.clone(),
+        }
+    }
+    pub fn sync_name(&self) -> &'static str {
+        SyncMode::from(self.sync).name()
+    }
+    pub fn peer_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.peer_timeout)
+    }
+}
+
+/// Real-time settings of one process; each is reported at start and none is fatal when refused.
+#[derive(Debug, Clone, Args)]
+pub struct RtArgs {
+    /// Pin the loop to this CPU.
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO at this priority (1-99).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: Option<i32>,
+    /// Hold /dev/cpu_dma_latency open with this value (µs), as cyclictest does: 0 keeps the
+    /// core out of deep idle states.
+    #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..))]
+    pub cpu_dma_latency: Option<i32>,
+    /// Do not lock the process's memory (mlockall is asked for by default).
+    #[arg(long)]
+    pub no_mlockall: bool,
+}
+
+/// Bytes of stack the loop pre-faults before it starts.
+const PREFAULT_STACK: usize = 256 * 1024;
+
+impl RtArgs {
+    pub fn request(&self, wait: WaitStrategy) -> RtRequest {
+        RtRequest {
+            cpu: self.cpu,
+            rt_priority: self.rt_priority,
+            mlockall: !self.no_mlockall,
+            timer_slack_ns: Some(1),
+            cpu_dma_latency_us: self.cpu_dma_latency,
+            prefault_stack_bytes: PREFAULT_STACK,
+            wait,
+        }
+    }
+}
