@@ -405,6 +405,22 @@ fn history_for(topic: &str) -> usize {
     if topic.ends_with("/state") { 1 } else { 0 }
 }
 
+/// Calls [`leave_domain`] when dropped: declared before a process's node, it runs after the
+/// node is gone, on every way out of the process's run, errors included.
+pub struct DomainGuard(Config);
+
+impl DomainGuard {
+    pub fn new(config: &Config) -> Self {
+        Self(config.clone())
+    }
+}
+
+impl Drop for DomainGuard {
+    fn drop(&mut self) {
+        leave_domain(&self.0);
+    }
+}
+
 /// How long a leaving process waits for its peer to leave too, so that the last one out removes
 /// the domain's management segment.
 const LEAVE_GRACE: Duration = Duration::from_millis(300);

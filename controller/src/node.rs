@@ -18,7 +18,9 @@ use hil_common::alloc_count;
 use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, spawn_logger};
 use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{Inbox, IpcError, IpcOptions, Outbox, open_node, remove_stale_resources};
+use hil_common::ipc::{
+    DomainGuard, Inbox, IpcError, IpcOptions, Outbox, open_node, remove_stale_resources,
+};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::report::ProcessFigures;
@@ -172,6 +174,8 @@ pub fn run(
         );
     }
     let run_id = opts.topics.run_id.to_string();
+    // Dropped last: once the node is gone, the last process out removes the domain's file.
+    let _domain = DomainGuard::new(&config);
     let node = open_node(&format!("hil-controller-{run_id}"), &config)?;
     // The State reader first: once the plant sees our command publisher, we must already be
     // subscribed to what it publishes.
@@ -260,7 +264,6 @@ pub fn run(
     drop(lp);
     drop(grant);
     drop(node);
-    hil_common::ipc::leave_domain(&config);
     Ok(ControllerReport {
         process,
         last_sim_time,
@@ -320,9 +323,9 @@ impl Loop<'_> {
             state_publish_ns: s.publish_ns,
             compute_ns,
         })?;
-        // Only a lockstep plant waits for the command (sleeping, unless both spin); free and
-        // triggered plants read it on their own clock.
-        if self.opts.sync == SyncMode::Lockstep && self.opts.wait != WaitStrategy::Spin {
+        // Lockstep and triggered plants wait for the answer (sleeping, unless both spin); a free
+        // plant reads it on its own clock.
+        if self.opts.sync != SyncMode::Free && self.opts.wait != WaitStrategy::Spin {
             self.ports.cmd_out.notify()?;
         }
         self.seq += 1;

@@ -20,7 +20,9 @@ use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, spawn_logger};
 use hil_common::flight_stats::FlightStats;
 use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{Inbox, IpcError, IpcOptions, Outbox, open_node, remove_stale_resources};
+use hil_common::ipc::{
+    DomainGuard, Inbox, IpcError, IpcOptions, Outbox, open_node, remove_stale_resources,
+};
 use hil_common::log_writer::{RowSink, spawn_writer};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
@@ -115,6 +117,11 @@ pub enum PlantNodeError {
         topic: String,
         run_id: String,
     },
+    #[error(
+        "no first RotorCommand on `{topic}` after {waited:.1} s: a controller is connected but \
+         does not answer (or has died)"
+    )]
+    NoFirstCommand { waited: f64, topic: String },
     #[error(
         "lockstep: no RotorCommand answering State {seq} (plant step {step}, t = {sim_time:.3} s) \
          within {waited_ms} ms (--cmd-timeout): the controller stalled or died"
@@ -225,6 +232,8 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
         );
     }
     let run_id = opts.topics.run_id.to_string();
+    // Dropped last: once the node is gone, the last process out removes the domain's file.
+    let _domain = DomainGuard::new(&config);
     let node = open_node(&format!("hil-plant-{run_id}"), &config)?;
     let ports = Ports {
         state_out: Outbox::open(&node, &opts.topics.state(), &opts.topics.state_event())?,
@@ -343,7 +352,6 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
     drop(lp);
     drop(grant);
     drop(node);
-    hil_common::ipc::leave_domain(&config);
     Ok(PlantReport {
         summary,
         process,
@@ -462,6 +470,15 @@ impl Loop<'_> {
         let timeout_ns = self.opts.cmd_timeout.as_nanos() as u64;
         let mut ended = "completed";
         let mut last_start: Option<u64> = None;
+        tracing::info!(
+            "plant: flying (lockstep, {}, {} s)",
+            if pacer.is_some() {
+                "real time"
+            } else {
+                "flat out"
+            },
+            self.opts.timing.duration_s
+        );
         if let Some(p) = pacer.as_deref_mut() {
             p.start();
         }
@@ -531,10 +548,41 @@ impl Loop<'_> {
         Ok((ended, Some(alloc_count::disarm())))
     }
 
+    /// Drains the commands that arrived: the newest fresh one, or none. Foreign, older and
+    /// too-old commands are counted as stale and not applied.
+    #[inline]
+    fn take_fresh(
+        &mut self,
+        now: u64,
+        timeout_ns: u64,
+        last_applied_state: u64,
+    ) -> Result<Option<RotorCommand>, PlantNodeError> {
+        let mut fresh: Option<RotorCommand> = None;
+        while let Some(cmd) = self.ports.cmd_in.receive()? {
+            if !self.c.admit(&cmd, self.session, &mut self.events) {
+                continue;
+            }
+            let too_old = now.saturating_sub(cmd.publish_ns) > timeout_ns;
+            if cmd.state_seq < last_applied_state || too_old {
+                self.c.stale += 1;
+                self.events.emit(LoopEvent::Stale {
+                    what: "RotorCommand",
+                    total: self.c.stale,
+                });
+                continue;
+            }
+            self.latency
+                .record(now.saturating_sub(cmd.state_publish_ns));
+            fresh = Some(cmd);
+        }
+        Ok(fresh)
+    }
+
     /// The real-time loop of `free` and `triggered`.
     fn free(&mut self, pacer: &mut Pacer) -> Result<(&'static str, Option<u64>), PlantNodeError> {
         let timeout_ns = self.opts.cmd_timeout.as_nanos() as u64;
         // Unarmed until the controller answers: republish State 0 until a command comes.
+        let arming_since = monotonic_ns();
         let first = loop {
             let seq = self.publish(0)?;
             let (session, ports, c, events) =
@@ -550,45 +598,65 @@ impl Loop<'_> {
                 Waited::Got(cmd) => break cmd,
                 Waited::Interrupted => return Ok(("signal", None)),
                 Waited::TimedOut => {
-                    if self.ports.cmd_in.writers() == 0 {
-                        return Err(PlantNodeError::NoController {
-                            waited: 0.0,
+                    let waited = (monotonic_ns() - arming_since) as f64 / 1e9;
+                    if self.ports.cmd_in.writers() == 0
+                        || waited > self.opts.peer_timeout.as_secs_f64()
+                    {
+                        return Err(PlantNodeError::NoFirstCommand {
+                            waited,
                             topic: self.opts.topics.rotor_cmd(),
-                            run_id: self.opts.topics.run_id.to_string(),
                         });
                     }
                 }
             }
         };
         self.apply(&first);
+        tracing::info!(
+            "plant: armed by the first command; flying ({}, {} Hz, {} s)",
+            self.opts.sync,
+            self.opts.timing.plant_rate_hz,
+            self.opts.timing.duration_s
+        );
         let mut last_fresh = monotonic_ns();
         let mut last_applied_state = first.state_seq;
         let mut failsafe_since: Option<u64> = None;
         let mut ended = "completed";
 
+        let triggered = self.opts.sync == SyncMode::Triggered;
+        // Triggered: how long the plant waits in a tick for the answer to its State.
+        let answer_budget = self.opts.timing.period_ns() / 2;
         pacer.start();
         alloc_count::arm();
         loop {
             let now = pacer.wait().woke_ns;
+            let k = self.plant.steps();
             // The newest fresh command wins; older and foreign ones are counted, not applied.
-            let mut fresh: Option<RotorCommand> = None;
-            while let Some(cmd) = self.ports.cmd_in.receive()? {
-                if !self.c.admit(&cmd, self.session, &mut self.events) {
-                    continue;
+            let mut fresh = self.take_fresh(now, timeout_ns, last_applied_state)?;
+            let mut published = false;
+            if triggered && k.is_multiple_of(self.opts.timing.ratio) {
+                // Ask, and apply the answer in this very step if it comes within the budget.
+                let seq = self.publish(if failsafe_since.is_some() {
+                    flags::FAILSAFE
+                } else {
+                    0
+                })?;
+                published = true;
+                let (session, ports, c, events) =
+                    (self.session, &self.ports, &mut self.c, &mut self.events);
+                let got = wait_for(
+                    &ports.cmd_in,
+                    self.opts.wait,
+                    answer_budget,
+                    self.shutdown,
+                    |m| c.admit(m, session, events) && m.state_seq == seq,
+                )?;
+                if let Waited::Got(cmd) = got {
+                    self.latency
+                        .record(monotonic_ns().saturating_sub(cmd.state_publish_ns));
+                    fresh = Some(cmd);
                 }
-                let too_old = now.saturating_sub(cmd.publish_ns) > timeout_ns;
-                if cmd.state_seq < last_applied_state || too_old {
-                    self.c.stale += 1;
-                    self.events.emit(LoopEvent::Stale {
-                        what: "RotorCommand",
-                        total: self.c.stale,
-                    });
-                    continue;
-                }
-                self.latency
-                    .record(now.saturating_sub(cmd.state_publish_ns));
-                fresh = Some(cmd);
             }
+            let now = if published { monotonic_ns() } else { now };
             match (fresh, failsafe_since) {
                 (Some(cmd), since) => {
                     if let Some(since) = since {
@@ -624,7 +692,6 @@ impl Loop<'_> {
                 (None, None) => {}
             }
             let diverged = self.record();
-            let k = self.plant.steps();
             let fs = if failsafe_since.is_some() {
                 flags::FAILSAFE
             } else {
@@ -635,7 +702,12 @@ impl Loop<'_> {
                 ended = "diverged";
                 break;
             }
-            self.publish(fs)?;
+            if !published {
+                self.publish(fs)?;
+            } else if k >= self.opts.timing.steps {
+                // The asking State was the last: say so once more, with the end flag set.
+                self.publish(fs | flags::END_OF_RUN)?;
+            }
             if k >= self.opts.timing.steps {
                 break;
             }

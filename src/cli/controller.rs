@@ -27,7 +27,7 @@ pub struct ControllerArgs {
     pub rt: RtArgs,
     /// A State older than this is stale (s): counted and not answered, and the plant is
     /// reported lost. Default: 3 control periods.
-    #[arg(long, value_name = "S", value_parser = seconds)]
+    #[arg(long, value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
     pub state_timeout: Option<f64>,
     /// Print only the figures, as one JSON object.
     #[arg(long)]

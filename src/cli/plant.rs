@@ -41,7 +41,7 @@ pub struct PlantArgs {
     pub realtime: bool,
     /// No fresh RotorCommand for this long (s): failsafe (free, triggered) or an error
     /// (lockstep). Default: 3 control periods; 2 s in lockstep.
-    #[arg(long, value_name = "S", value_parser = seconds)]
+    #[arg(long, value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
     pub cmd_timeout: Option<f64>,
     /// What the rotors do in failsafe.
     #[arg(long, value_enum, default_value = "hold")]

@@ -86,7 +86,7 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value = "hybrid")]
     pub wait: WaitArg,
     /// How long to wait for the peer process to appear (s).
-    #[arg(long, default_value = "30", value_name = "S", value_parser = seconds)]
+    #[arg(long, default_value = "30", value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
     pub peer_timeout: f64,
 }
 

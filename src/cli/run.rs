@@ -52,13 +52,13 @@ pub struct RunCmdArgs {
     #[arg(long)]
     pub realtime: bool,
     /// The plant's command watchdog (s); see `hil plant --help`.
-    #[arg(long, value_name = "S", value_parser = seconds)]
+    #[arg(long, value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
     pub cmd_timeout: Option<f64>,
     /// What the plant's rotors do in failsafe.
     #[arg(long, value_enum, default_value = "hold")]
     pub failsafe: FailsafeArg,
     /// The controller's stale-State timeout (s); see `hil controller --help`.
-    #[arg(long, value_name = "S", value_parser = seconds)]
+    #[arg(long, value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
     pub state_timeout: Option<f64>,
     /// Write the plant's run log here.
     #[arg(long, value_name = "FILE.csv")]

@@ -1,0 +1,515 @@
+//! The plant and the controller as real processes over real iceoryx2 shared memory: lockstep
+//! equals `hil sim`, a free real-time flight, watchdogs, isolation, cleanup, allocations.
+//!
+//! Every test has its own iceoryx2 domain (prefix and folder), so the tests run in parallel.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const HIL: &str = env!("CARGO_BIN_EXE_hil");
+
+/// One test's iceoryx2 domain: a unique prefix and its own folder.
+struct Domain {
+    prefix: String,
+    root: tempfile::TempDir,
+}
+
+impl Domain {
+    fn new() -> Self {
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let prefix = format!(
+            "hilt{}x{}_",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        );
+        Self {
+            prefix,
+            root: tempfile::tempdir().unwrap(),
+        }
+    }
+
+    fn args(&self) -> Vec<String> {
+        vec![
+            "--iox2-prefix".into(),
+            self.prefix.clone(),
+            "--iox2-root".into(),
+            format!("{}/", self.root.path().display()),
+        ]
+    }
+
+    /// Files this domain left in /dev/shm and in its folder.
+    fn leftovers(&self) -> Vec<String> {
+        let mut left: Vec<String> = std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(&self.prefix))
+            .collect();
+        let mut stack = vec![self.root.path().to_owned()];
+        while let Some(dir) = stack.pop() {
+            for e in std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()) {
+                if e.file_type().unwrap().is_dir() {
+                    stack.push(e.path());
+                } else {
+                    left.push(e.path().display().to_string());
+                }
+            }
+        }
+        left
+    }
+
+    fn hil(&self, sub: &str, args: &[&str]) -> Command {
+        let mut c = Command::new(HIL);
+        c.arg(sub).args(args).args(self.args());
+        c
+    }
+
+    fn spawn(&self, sub: &str, args: &[&str]) -> Child {
+        self.hil(sub, args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+}
+
+fn json_of(o: &Output, what: &str) -> Value {
+    assert!(
+        o.status.success(),
+        "{what} failed ({}): {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("{what}: {e}: {}", String::from_utf8_lossy(&o.stdout)))
+}
+
+fn sim_log(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
+    let out = dir.join(name);
+    let o = Command::new(HIL)
+        .arg("sim")
+        .args(args)
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+fn assert_same_file(a: &Path, b: &Path) {
+    let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    assert!(x.len() > 1000, "{} is too short", a.display());
+    if x != y {
+        let line = x
+            .split(|c| *c == b'\n')
+            .zip(y.split(|c| *c == b'\n'))
+            .position(|(p, q)| p != q);
+        panic!(
+            "{} and {} differ (first at line {:?})",
+            a.display(),
+            b.display(),
+            line.map(|l| l + 1)
+        );
+    }
+}
+
+#[test]
+fn lockstep_across_two_processes_equals_sim_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    for (law, control_rate) in [
+        ("lqr", "1000"),
+        ("fl", "1000"),
+        ("lqr", "250"),
+        ("fl", "250"),
+    ] {
+        let flight = [
+            "--law",
+            law,
+            "--duration",
+            "10",
+            "--control-rate",
+            control_rate,
+        ];
+        let expect = sim_log(
+            dir.path(),
+            &format!("sim-{law}-{control_rate}.csv"),
+            &flight,
+        );
+        let got = dir.path().join(format!("run-{law}-{control_rate}.csv"));
+        let d = Domain::new();
+        let mut args = flight.to_vec();
+        args.extend([
+            "--sync",
+            "lockstep",
+            "--wait",
+            "spin",
+            "--out",
+            got.to_str().unwrap(),
+            "--json",
+        ]);
+        let v = json_of(
+            &d.hil("run", &args).output().unwrap(),
+            "hil run --sync lockstep",
+        );
+        assert_same_file(&got, &expect);
+        assert_eq!(v["steps"], 10_000);
+        assert_eq!(v["processes"]["plant"]["ended"], "completed");
+        assert_eq!(v["processes"]["controller"]["ended"], "end-of-run");
+        let expected_answers = if control_rate == "250" { 2501 } else { 10_001 };
+        assert_eq!(v["processes"]["controller"]["steps"], expected_answers);
+        assert!(v["steps_per_s"].as_f64().unwrap() > 0.0);
+        assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+    }
+}
+
+#[test]
+fn lockstep_started_by_hand_in_two_shells_equals_sim() {
+    let dir = tempfile::tempdir().unwrap();
+    let flight = [
+        "--law",
+        "dlqr",
+        "--duration",
+        "5",
+        "--reference",
+        "paper-step",
+    ];
+    let expect = sim_log(dir.path(), "sim.csv", &flight);
+    let got = dir.path().join("plant.csv");
+    let d = Domain::new();
+    // The controller first this time: either may start first and waits for its peer.
+    let mut ctl_args = flight.to_vec();
+    ctl_args.extend(["--sync", "lockstep", "--wait", "sleep", "--json"]);
+    let ctl = d.spawn("controller", &ctl_args);
+    std::thread::sleep(Duration::from_millis(300));
+    let mut plant_args = flight.to_vec();
+    plant_args.extend([
+        "--sync",
+        "lockstep",
+        "--wait",
+        "sleep",
+        "--out",
+        got.to_str().unwrap(),
+        "--json",
+    ]);
+    let plant = d.spawn("plant", &plant_args);
+    let pv = json_of(&plant.wait_with_output().unwrap(), "hil plant");
+    let cv = json_of(&ctl.wait_with_output().unwrap(), "hil controller");
+    assert_same_file(&got, &expect);
+    assert_eq!(pv["log_rows"], 5001);
+    assert_eq!(cv["processes"]["controller"]["steps"], 5001);
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+}
+
+#[test]
+fn a_free_real_time_flight_follows_the_paper_and_fills_the_loop_figures() {
+    let d = Domain::new();
+    let v = json_of(&d.hil("run", &["--json"]).output().unwrap(), "hil run");
+    assert_eq!(v["law"], "lqr");
+    assert_eq!(v["sync"], "free");
+    assert_eq!(v["stable"], true, "{v}");
+    assert!(v["final_position_error_m"].as_f64().unwrap() < 0.02, "{v}");
+    assert_eq!(v["steps"], 30_000);
+    for role in ["plant", "controller"] {
+        let p = &v["processes"][role];
+        assert!(p["pid"].as_u64().unwrap() > 0);
+        for h in ["wake_late_ns", "period_ns", "step_ns"] {
+            assert!(
+                p[h]["count"].as_u64().unwrap() > 25_000,
+                "{role} {h}: {}",
+                p[h]
+            );
+            for key in ["mean", "p50", "p90", "p99", "p999", "p9999", "max"] {
+                assert!(p[h].get(key).is_some(), "{role} {h} lacks {key}");
+            }
+        }
+        assert_eq!(p["rejected_samples"], 0, "{role}");
+        assert_eq!(p["loop_allocations"], 0, "{role} allocated in its loop");
+    }
+    let plant = &v["processes"]["plant"];
+    assert!(plant["latency_ns"]["count"].as_u64().unwrap() > 25_000);
+    assert!(
+        v["processes"]["controller"]["compute_ns"]["count"]
+            .as_u64()
+            .unwrap()
+            > 25_000
+    );
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+}
+
+#[test]
+fn the_loops_allocate_nothing_after_start_up_in_every_sync_mode() {
+    for sync in ["lockstep", "free", "triggered"] {
+        let d = Domain::new();
+        let v = json_of(
+            &d.hil(
+                "run",
+                &["--sync", sync, "--duration", "3", "--law", "fl", "--json"],
+            )
+            .output()
+            .unwrap(),
+            sync,
+        );
+        for role in ["plant", "controller"] {
+            let p = &v["processes"][role];
+            assert_eq!(
+                p["loop_allocations"], 0,
+                "{sync}: the {role} loop allocated"
+            );
+            // iceoryx2 0.10's own per-loan reference count (upstream #101), counted apart: at
+            // most one per message published, plus connection set-up.
+            let published = p["steps"].as_u64().unwrap() + 10;
+            let ipc = p["ipc_allocations"].as_u64().unwrap();
+            assert!(
+                ipc <= 2 * published + 200,
+                "{sync} {role}: {ipc} iceoryx2 allocations"
+            );
+        }
+    }
+}
+
+/// Reads a child's stderr lines into a shared buffer, so a test can watch for a message.
+fn watch(child: &mut Child) -> std::sync::Arc<std::sync::Mutex<String>> {
+    use std::io::BufRead;
+    let buf = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+    let err = child.stderr.take().unwrap();
+    let b = std::sync::Arc::clone(&buf);
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            let mut s = b.lock().unwrap();
+            s.push_str(&line);
+            s.push('\n');
+        }
+    });
+    buf
+}
+
+fn wait_for_text(buf: &std::sync::Mutex<String>, needle: &str, limit: Duration) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if buf.lock().unwrap().contains(needle) {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}
+
+fn kill9(child: &mut Child) {
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGKILL);
+    }
+    let _ = child.wait();
+}
+
+#[test]
+fn a_killed_controller_puts_the_plant_in_failsafe_and_a_restarted_one_brings_it_out() {
+    let d = Domain::new();
+    let flight = ["--law", "fl", "--duration", "8", "--cmd-timeout", "0.02"];
+    let mut plant = d.spawn("plant", &[&flight[..], &["--json"]].concat());
+    let plant_log = watch(&mut plant);
+    let mut first = d.spawn("controller", &["--law", "fl", "--duration", "8"]);
+    assert!(
+        wait_for_text(&plant_log, "flying", Duration::from_secs(20)),
+        "the plant never took off:\n{}",
+        plant_log.lock().unwrap()
+    );
+    std::thread::sleep(Duration::from_millis(1000));
+    kill9(&mut first);
+    assert!(
+        wait_for_text(&plant_log, "FAILSAFE entered", Duration::from_secs(3)),
+        "no failsafe after the controller died:\n{}",
+        plant_log.lock().unwrap()
+    );
+    // The new controller finds the dead one's resources and removes them at start.
+    let second = d.spawn("controller", &["--law", "fl", "--duration", "8", "--json"]);
+    let out = plant.wait_with_output().unwrap();
+    let v = json_of(&out, "hil plant");
+    let c2 = json_of(
+        &second.wait_with_output().unwrap(),
+        "restarted hil controller",
+    );
+    let p = &v["processes"]["plant"];
+    assert!(p["failsafe_entries"].as_u64().unwrap() >= 1, "{p}");
+    assert_eq!(
+        p["failsafe_entries"], p["failsafe_exits"],
+        "the plant must leave failsafe: {p}"
+    );
+    let log = plant_log.lock().unwrap().clone();
+    assert!(log.contains("failsafe left"), "{log}");
+    assert!(log.contains("new controller session"), "{log}");
+    assert_eq!(v["processes"]["plant"]["ended"], "completed");
+    assert!(c2["processes"]["controller"]["steps"].as_u64().unwrap() > 1000);
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+}
+
+#[test]
+fn a_killed_plant_is_reported_by_the_controller() {
+    let d = Domain::new();
+    let mut ctl = d.spawn("controller", &["--duration", "20", "--peer-timeout", "2"]);
+    let ctl_log = watch(&mut ctl);
+    let mut plant = d.spawn("plant", &["--duration", "20"]);
+    let plant_log = watch(&mut plant);
+    assert!(
+        wait_for_text(&plant_log, "flying", Duration::from_secs(20)),
+        "{}",
+        plant_log.lock().unwrap()
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    kill9(&mut plant);
+    let status = ctl.wait().unwrap();
+    let log = ctl_log.lock().unwrap().clone();
+    assert!(log.contains("no message from the plant"), "{log}");
+    assert!(log.contains("the plant has been silent"), "{log}");
+    assert_eq!(status.code(), Some(1), "{log}");
+    // The controller's own exit removed the dead plant's resources (iceoryx2 cleans dead nodes
+    // when a node of the domain goes).
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+}
+
+#[test]
+fn the_resources_of_killed_processes_are_removed_at_the_next_start() {
+    let d = Domain::new();
+    let mut plant = d.spawn("plant", &["--duration", "20"]);
+    let plant_log = watch(&mut plant);
+    let mut ctl = d.spawn("controller", &["--duration", "20"]);
+    assert!(
+        wait_for_text(&plant_log, "flying", Duration::from_secs(20)),
+        "{}",
+        plant_log.lock().unwrap()
+    );
+    kill9(&mut plant);
+    kill9(&mut ctl);
+    // No survivor cleans up after them: their files stay until a process of the domain starts.
+    assert!(!d.leftovers().is_empty());
+    let o = d
+        .hil("run", &["--sync", "lockstep", "--duration", "1", "--json"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(err.contains("removed the stale resources"), "{err}");
+    let v = json_of(&o, "the next run");
+    assert_eq!(v["steps"], 1000);
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+}
+
+#[test]
+fn two_runs_with_different_run_ids_at_once_do_not_interfere() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Domain::new();
+    let runs: Vec<(String, PathBuf, Child)> = [("a", "lqr"), ("b", "fl")]
+        .iter()
+        .map(|(id, law)| {
+            let out = dir.path().join(format!("{id}.csv"));
+            let child = d
+                .hil(
+                    "run",
+                    &[
+                        "--run-id",
+                        id,
+                        "--law",
+                        law,
+                        "--duration",
+                        "10",
+                        "--sync",
+                        "lockstep",
+                        "--out",
+                        out.to_str().unwrap(),
+                        "--json",
+                    ],
+                )
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            (law.to_string(), out, child)
+        })
+        .collect();
+    for (law, out, child) in runs {
+        json_of(&child.wait_with_output().unwrap(), &law);
+        let expect = sim_log(
+            dir.path(),
+            &format!("sim-{law}.csv"),
+            &["--law", &law, "--duration", "10"],
+        );
+        assert_same_file(&out, &expect);
+    }
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+}
+
+#[test]
+fn sigint_stops_both_processes_cleanly_with_their_reports() {
+    let d = Domain::new();
+    let mut plant = d.spawn("plant", &["--duration", "30", "--json"]);
+    let plant_log = watch(&mut plant);
+    let ctl = d.spawn("controller", &["--duration", "30", "--json"]);
+    assert!(
+        wait_for_text(&plant_log, "flying", Duration::from_secs(20)),
+        "{}",
+        plant_log.lock().unwrap()
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe {
+        libc::kill(plant.id() as i32, libc::SIGINT);
+    }
+    let pv = json_of(&plant.wait_with_output().unwrap(), "plant after SIGINT");
+    let cv = json_of(
+        &ctl.wait_with_output().unwrap(),
+        "controller after the plant's end",
+    );
+    assert_eq!(pv["processes"]["plant"]["ended"], "signal");
+    assert_eq!(cv["processes"]["controller"]["ended"], "end-of-run");
+    assert!(pv["steps"].as_u64().unwrap() < 30_000);
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+}
+
+#[test]
+fn a_process_waits_for_its_peer_and_says_what_it_waits_for() {
+    let d = Domain::new();
+    let o = d.hil("plant", &["--peer-timeout", "0.5"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("waiting for the controller") && err.contains("no controller after"),
+        "{err}"
+    );
+    let o = d
+        .hil("controller", &["--peer-timeout", "0.5"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("waiting for the plant") && err.contains("no plant after"),
+        "{err}"
+    );
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+}
+
+#[test]
+fn bad_process_options_are_refused_with_exit_code_2() {
+    for (sub, args, name) in [
+        ("run", &["--sync", "sometimes"][..], "--sync"),
+        ("run", &["--cpus", "0"][..], "--cpus"),
+        ("plant", &["--run-id", "a/b"][..], "--run-id"),
+        ("plant", &["--cmd-timeout", "-1"][..], "--cmd-timeout"),
+        (
+            "controller",
+            &["--iox2-prefix", "no/slash"][..],
+            "--iox2-prefix",
+        ),
+        ("controller", &["--rt-priority", "120"][..], "--rt-priority"),
+        ("run", &["--control-rate", "300"][..], "--control-rate"),
+    ] {
+        let o = Command::new(HIL).arg(sub).args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "hil {sub} {args:?}: {err}");
+        assert!(
+            err.contains(name),
+            "hil {sub} {args:?}: `{err}` does not name {name}"
+        );
+    }
+}
