@@ -109,3 +109,15 @@ mod tests {
         spin_until_ns(0);
     }
 }
+
+/// Context switches of the calling thread so far: (voluntary, involuntary). An involuntary
+/// switch is the scheduler taking the CPU from a loop that wanted to keep it.
+pub fn thread_context_switches() -> (u64, u64) {
+    // Safety: getrusage fills the struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut ru) };
+    if rc != 0 {
+        return (0, 0);
+    }
+    (ru.ru_nvcsw as u64, ru.ru_nivcsw as u64)
+}

@@ -63,6 +63,8 @@ pub struct ProcessFigures {
     /// Allocations made inside iceoryx2 calls by the loop thread (iceoryx2 0.10 allocates a
     /// reference count per loaned sample: eclipse-iceoryx/iceoryx2#101).
     pub ipc_allocations: Option<u64>,
+    /// Context switches of the loop thread during the loop: (voluntary, involuntary).
+    pub context_switches: (u64, u64),
     /// Log rows or events the loop had to drop because a helper thread fell behind.
     pub dropped_log_rows: u64,
     /// The real-time settings asked for and what was granted.

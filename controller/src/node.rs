@@ -209,6 +209,7 @@ pub fn run(
     let grant = rt::apply(&opts.rt)?;
     grant.log();
     let mut pacer = Pacer::new(PacerConfig::new(opts.timing.control_period_ns(), opts.wait))?;
+    let switches_before = hil_common::clock::thread_context_switches();
     let outcome = if waited {
         lp.last_state_ns = monotonic_ns();
         match opts.sync {
@@ -255,6 +256,10 @@ pub fn run(
         ipc_allocations: allocations
             .filter(|_| alloc_count::installed())
             .map(|_| alloc_count::ipc_allocations()),
+        context_switches: {
+            let after = hil_common::clock::thread_context_switches();
+            (after.0 - switches_before.0, after.1 - switches_before.1)
+        },
         dropped_log_rows: lp.events.dropped(),
         rt: grant.items.clone(),
         ended: ended.into(),
@@ -419,12 +424,13 @@ impl Loop<'_> {
             self.heard_from_plant(&s, read_ns);
             let fresh = window == 0 || read_ns.saturating_sub(s.publish_ns) <= window;
             if s.flags & flags::REQUEST != 0 && fresh {
+                // Answer first: the bookkeeping is off the plant's critical path.
+                self.answer(&s, read_ns)?;
                 self.wake_late.record(read_ns.saturating_sub(s.publish_ns));
                 if let Some(prev) = self.last_answer_ns {
                     self.period.record(read_ns - prev);
                 }
                 self.last_answer_ns = Some(read_ns);
-                self.answer(&s, read_ns)?;
                 self.step_time.record(monotonic_ns() - read_ns);
             } else if !fresh {
                 self.c.stale += 1;

@@ -26,7 +26,7 @@ use hil_common::ipc::{
 use hil_common::log_writer::{RowSink, spawn_writer};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
-use hil_common::reference::Reference;
+use hil_common::reference::{RefSample, Reference};
 use hil_common::report::{FlightSummary, ProcessFigures};
 use hil_common::rt::{self, RtError, RtRequest};
 use hil_common::runlog::{RunLogError, RunRow};
@@ -287,6 +287,7 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
     };
     let mut pacer = Pacer::new(PacerConfig::new(opts.timing.period_ns(), opts.wait))?;
     let started = monotonic_ns();
+    let switches_before = hil_common::clock::thread_context_switches();
     let (ended, allocations) = if waited.is_none() {
         ("signal", None)
     } else {
@@ -333,6 +334,10 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
         ipc_allocations: allocations
             .filter(|_| alloc_count::installed())
             .map(|_| alloc_count::ipc_allocations()),
+        context_switches: {
+            let after = hil_common::clock::thread_context_switches();
+            (after.0 - switches_before.0, after.1 - switches_before.1)
+        },
         dropped_log_rows: dropped_rows,
         rt: grant.items.clone(),
         ended: ended.into(),
@@ -439,10 +444,16 @@ impl Loop<'_> {
     /// The figures and the log row of the current step; true if the flight has blown up.
     #[inline]
     fn record(&mut self) -> bool {
+        let r = self.opts.reference.sample(self.plant.time());
+        self.record_with(&r)
+    }
+
+    /// [`Loop::record`] with the reference at the current time already sampled.
+    #[inline]
+    fn record_with(&mut self, r: &RefSample) -> bool {
         let t = self.plant.time();
-        let r = self.opts.reference.sample(t);
         self.stats
-            .record(t, self.plant.state(), &r, self.plant.rotor_speeds());
+            .record(t, self.plant.state(), r, self.plant.rotor_speeds());
         if let Some(rows) = &mut self.rows {
             rows.push(
                 self.plant.steps(),
@@ -488,12 +499,14 @@ impl Loop<'_> {
                 p.wait();
             }
             let iter_start = monotonic_ns();
+            let k = self.plant.steps();
+            let seq = self.publish(0)?;
+            // Bookkeeping while the controller computes, off the round trip's critical path.
             if let Some(prev) = last_start {
                 self.period.record(iter_start - prev);
             }
             last_start = Some(iter_start);
-            let k = self.plant.steps();
-            let seq = self.publish(0)?;
+            let r = self.opts.reference.sample(self.plant.time());
             if k.is_multiple_of(self.opts.timing.ratio) {
                 let (session, ports, c, events) =
                     (self.session, &self.ports, &mut self.c, &mut self.events);
@@ -526,7 +539,7 @@ impl Loop<'_> {
                     }
                 }
             }
-            if self.record() {
+            if self.record_with(&r) {
                 self.publish(flags::END_OF_RUN | flags::DIVERGED)?;
                 ended = "diverged";
                 break;

@@ -111,7 +111,31 @@ pub fn loop_table_json(procs: &[(&str, Value)]) -> String {
                 })
                 .collect(),
         ),
-        ("loop allocations", counts("loop_allocations")),
+        (
+            "loop allocations (ours / iceoryx2)",
+            procs
+                .iter()
+                .map(|(_, v)| {
+                    format!(
+                        "{} / {}",
+                        count(v, "loop_allocations"),
+                        count(v, "ipc_allocations")
+                    )
+                })
+                .collect(),
+        ),
+        (
+            "context switches (vol. / invol.)",
+            procs
+                .iter()
+                .map(|(_, v)| {
+                    format!(
+                        "{} / {}",
+                        v["context_switches"][0], v["context_switches"][1]
+                    )
+                })
+                .collect(),
+        ),
         (
             "ended",
             procs

@@ -315,13 +315,20 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     let mut plant = Proc::spawn("plant", &plant_args, &bar)?;
     let mut ctl = Proc::spawn("controller", &ctl_args, &bar)?;
     // Watches the State topic for the progress bar; a third reader the loops never wait for.
-    let observer = open_node(&format!("hil-run-{}", args.run.run_id), &config)
-        .and_then(|node| {
-            let topics = args.run.topics();
-            Inbox::<StateMsg>::open(&node, &topics.state(), &topics.state_event())
-                .map(|i| (node, i))
-        })
-        .ok();
+    // Not flat out: a flight of a fraction of a second needs no bar, and every extra reader
+    // costs the publisher a little on each sample.
+    let flat_out = args.run.sync == super::process_args::SyncArg::Lockstep && !args.realtime;
+    let observer = if flat_out {
+        None
+    } else {
+        open_node(&format!("hil-run-{}", args.run.run_id), &config)
+            .and_then(|node| {
+                let topics = args.run.topics();
+                Inbox::<StateMsg>::open(&node, &topics.state(), &topics.state_event())
+                    .map(|i| (node, i))
+            })
+            .ok()
+    };
 
     let mut interrupted = false;
     let failed: Option<String> = loop {
