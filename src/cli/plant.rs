@@ -11,7 +11,7 @@ use hil_plant::node::{self, FailsafeMode, LogOptions, PlantNodeOptions};
 use super::flight_args::FlightArgs;
 use super::process_args::{RtArgs, RunArgs, seconds};
 use super::report::{loop_table, plant_json};
-use super::sim::summary_table;
+use super::sim::summary_table_titled;
 use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -106,7 +106,7 @@ pub fn run(args: PlantArgs) -> Result<(), Failure> {
             serde_json::to_string_pretty(&plant_json(&report)).map_err(runtime)?
         );
     } else {
-        print!("{}", summary_table(&report.summary));
+        print!("{}", summary_table_titled("hil plant", &report.summary));
         print!("{}", loop_table(&[("plant", &report.process)]));
     }
     Ok(())

@@ -53,7 +53,7 @@ pub fn loop_table(procs: &[(&str, &ProcessFigures)]) -> String {
 
 pub fn loop_table_json(procs: &[(&str, Value)]) -> String {
     let mut s = String::new();
-    let _ = write!(s, "\nloop figures (µs: p50 / p99 / max)");
+    let _ = write!(s, "\n{:<38}", "loop figures (µs: p50 / p99 / max)");
     for (name, _) in procs {
         let _ = write!(s, " | {name:>26}");
     }
@@ -145,7 +145,7 @@ pub fn loop_table_json(procs: &[(&str, Value)]) -> String {
         ),
     ];
     for (label, cells) in rows {
-        let _ = write!(s, "  {label:<33}");
+        let _ = write!(s, "  {label:<36}");
         for c in cells {
             let _ = write!(s, " | {c:>26}");
         }

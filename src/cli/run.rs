@@ -21,7 +21,7 @@ use super::flight_args::FlightArgs;
 use super::plant::FailsafeArg;
 use super::process_args::{RunArgs, seconds};
 use super::report::loop_table_json;
-use super::sim::summary_table;
+use super::sim::summary_table_titled;
 use super::{Failure, input, runtime};
 
 /// Fly the plant and the controller as two processes over iceoryx2 shared memory, and report
@@ -410,7 +410,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
         let summary: FlightSummary = serde_json::from_value(pv.clone())
             .context("the plant's report is not a flight summary")
             .map_err(runtime)?;
-        print!("{}", summary_table(&summary));
+        print!("{}", summary_table_titled("hil run", &summary));
         print!(
             "{}",
             loop_table_json(&[

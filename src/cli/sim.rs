@@ -69,6 +69,11 @@ fn steps_per_s(v: f64) -> String {
 
 /// The short human-readable summary.
 pub fn summary_table(s: &SimSummary) -> String {
+    summary_table_titled("hil sim", s)
+}
+
+/// The same summary under another command's name.
+pub fn summary_table_titled(command: &str, s: &SimSummary) -> String {
     let f = &s.figures;
     let verdict = match (f.stable, f.diverged_at_s) {
         (true, _) => "yes".to_owned(),
@@ -80,7 +85,7 @@ pub fn summary_table(s: &SimSummary) -> String {
     };
     let deg = 180.0 / std::f64::consts::PI;
     format!(
-        "hil sim: {law}, {reference} reference, {dur} s, plant {pr} Hz, control {cr} Hz\n\
+        "{command}: {law}, {reference} reference, {dur} s, plant {pr} Hz, control {cr} Hz\n\
          \x20 steps                      {steps} ({sps} steps/s)\n\
          \x20 position error  rms        {rms:.4} m\n\
          \x20                 max        {max:.4} m\n\
