@@ -7,6 +7,7 @@ pub mod events;
 pub mod flight_stats;
 pub mod histogram;
 pub mod ipc;
+pub mod link;
 pub mod log_writer;
 pub mod messages;
 pub mod pacer;

@@ -2,13 +2,10 @@
 //! ear for the shutdown flag: `spin` polls, `sleep` sleeps on the peer's event, `hybrid` polls
 //! for a short while and then sleeps.
 
-use std::fmt::Debug;
 use std::time::Duration;
 
-use iceoryx2::prelude::ZeroCopySend;
-
 use crate::clock::monotonic_ns;
-use crate::ipc::{Inbox, IpcError};
+use crate::link::{Link, LinkError};
 use crate::pacer::WaitStrategy;
 use crate::shutdown::Shutdown;
 
@@ -27,25 +24,25 @@ pub enum Waited<T> {
     Interrupted,
 }
 
-/// Takes messages from `inbox` until `wanted` says one is the awaited one (every message is
+/// Takes messages from `link` until `wanted` says one is the awaited one (every message is
 /// shown to it, so it can count or refuse the others), for at most `timeout_ns`.
 #[inline]
-pub fn wait_for<T, F>(
-    inbox: &Inbox<T>,
+pub fn wait_for<O, T, L, F>(
+    link: &L,
     wait: WaitStrategy,
     timeout_ns: u64,
     shutdown: &Shutdown,
     mut wanted: F,
-) -> Result<Waited<T>, IpcError>
+) -> Result<Waited<T>, LinkError>
 where
-    T: Debug + ZeroCopySend + Copy + 'static,
+    L: Link<O, T>,
     F: FnMut(&T) -> bool,
 {
     let start = monotonic_ns();
     let deadline = start.saturating_add(timeout_ns);
     let mut polls = 0u32;
     loop {
-        while let Some(msg) = inbox.receive()? {
+        while let Some(msg) = link.receive()? {
             if wanted(&msg) {
                 return Ok(Waited::Got(msg));
             }
@@ -71,7 +68,7 @@ where
         };
         if sleep {
             let left = Duration::from_nanos(deadline - now).min(MAX_SLEEP);
-            inbox.wait(left)?;
+            link.wait(left)?;
         } else {
             std::hint::spin_loop();
         }

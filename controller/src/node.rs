@@ -18,9 +18,8 @@ use hil_common::alloc_count;
 use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, spawn_logger};
 use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{
-    DomainGuard, Inbox, IpcError, IpcOptions, Outbox, open_node, remove_stale_resources,
-};
+use hil_common::ipc::{DomainGuard, IpcError, IpcOptions, open_node, remove_stale_resources};
+use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::report::ProcessFigures;
@@ -39,6 +38,8 @@ use crate::law::Controller;
 pub struct ControllerNodeOptions {
     pub topics: Topics,
     pub ipc: IpcOptions,
+    /// iceoryx2 (the framework), or a socket baseline.
+    pub transport: Transport,
     pub sync: SyncMode,
     pub wait: WaitStrategy,
     pub rt: RtRequest,
@@ -53,6 +54,8 @@ pub struct ControllerNodeOptions {
 pub enum ControllerNodeError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    #[error(transparent)]
+    Link(#[from] LinkError),
     #[error(transparent)]
     Rt(#[from] RtError),
     #[error(transparent)]
@@ -82,11 +85,6 @@ pub struct ControllerReport {
 }
 
 const EVENT_RING: usize = 1024;
-
-struct Ports {
-    state_in: Inbox<StateMsg>,
-    cmd_out: Outbox<RotorCommand>,
-}
 
 #[derive(Debug, Default)]
 struct Counters {
@@ -134,11 +132,11 @@ impl Counters {
     }
 }
 
-struct Loop<'a> {
+struct Loop<'a, L: Link<RotorCommand, StateMsg>> {
     ctl: &'a Controller,
     opts: &'a ControllerNodeOptions,
     shutdown: &'a Shutdown,
-    ports: Ports,
+    link: L,
     events: EventSink,
     c: Counters,
     session: u64,
@@ -164,33 +162,55 @@ pub fn run(
     opts: &ControllerNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
-    let config = opts.ipc.config()?;
-    let cleaned = remove_stale_resources(&config)?;
-    if cleaned.dead_nodes > 0 {
-        tracing::info!(
-            "controller: removed the stale resources of {} dead iceoryx2 node(s) ({} failed)",
-            cleaned.removed,
-            cleaned.failed
-        );
+    match &opts.transport {
+        Transport::Iceoryx2 => {
+            let config = opts.ipc.config()?;
+            let cleaned = remove_stale_resources(&config)?;
+            if cleaned.dead_nodes > 0 {
+                tracing::info!(
+                    "controller: removed the stale resources of {} dead iceoryx2 node(s) ({} \
+                     failed)",
+                    cleaned.removed,
+                    cleaned.failed
+                );
+            }
+            // Dropped last: once the node is gone, the last process out removes the domain's
+            // file.
+            let _domain = DomainGuard::new(&config);
+            let node = open_node(&format!("hil-controller-{}", opts.topics.run_id), &config)?;
+            let t = &opts.topics;
+            let link = IpcLink::open(
+                node,
+                (&t.rotor_cmd(), &t.rotor_cmd_event()),
+                (&t.state(), &t.state_event()),
+            )?;
+            run_on(link, ctl, opts, shutdown)
+        }
+        Transport::Udp { plant, controller } => {
+            run_on(SocketLink::udp(*controller, *plant)?, ctl, opts, shutdown)
+        }
+        Transport::Uds { plant, controller } => run_on(
+            SocketLink::uds(controller.clone(), plant.clone())?,
+            ctl,
+            opts,
+            shutdown,
+        ),
     }
-    let run_id = opts.topics.run_id.to_string();
-    // Dropped last: once the node is gone, the last process out removes the domain's file.
-    let _domain = DomainGuard::new(&config);
-    let node = open_node(&format!("hil-controller-{run_id}"), &config)?;
-    // The State reader first: once the plant sees our command publisher, we must already be
-    // subscribed to what it publishes.
-    let state_in = Inbox::open(&node, &opts.topics.state(), &opts.topics.state_event())?;
-    let cmd_out = Outbox::open(
-        &node,
-        &opts.topics.rotor_cmd(),
-        &opts.topics.rotor_cmd_event(),
-    )?;
+}
+
+/// The controller process on one link.
+fn run_on<L: Link<RotorCommand, StateMsg>>(
+    link: L,
+    ctl: &Controller,
+    opts: &ControllerNodeOptions,
+    shutdown: &Shutdown,
+) -> Result<ControllerReport, ControllerNodeError> {
     let (events, logger) = spawn_logger("controller", EVENT_RING);
     let mut lp = Loop {
         ctl,
         opts,
         shutdown,
-        ports: Ports { state_in, cmd_out },
+        link,
         events,
         c: Counters::default(),
         session: new_session(),
@@ -268,19 +288,18 @@ pub fn run(
     logger.finish();
     drop(lp);
     drop(grant);
-    drop(node);
     Ok(ControllerReport {
         process,
         last_sim_time,
     })
 }
 
-impl Loop<'_> {
+impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
     /// Waits until a plant publishes States; false if a signal came first.
     fn wait_for_plant(&mut self) -> Result<bool, ControllerNodeError> {
         let start = monotonic_ns();
         let mut told = false;
-        while self.ports.state_in.writers() == 0 {
+        while !self.link.peer_present() {
             if self.shutdown.requested() {
                 return Ok(false);
             }
@@ -315,7 +334,7 @@ impl Loop<'_> {
         if cmd.saturated {
             f |= flags::SATURATED;
         }
-        self.ports.cmd_out.send(RotorCommand {
+        self.link.send(RotorCommand {
             seq: self.seq,
             session: self.session,
             sim_time: s.sim_time,
@@ -331,7 +350,7 @@ impl Loop<'_> {
         // Lockstep and triggered plants wait for the answer (sleeping, unless both spin); a free
         // plant reads it on its own clock.
         if self.opts.sync != SyncMode::Free && self.opts.wait != WaitStrategy::Spin {
-            self.ports.cmd_out.notify()?;
+            self.link.wake_peer()?;
         }
         self.seq += 1;
         self.compute.record(compute_ns);
@@ -396,9 +415,9 @@ impl Loop<'_> {
         };
         alloc_count::arm();
         loop {
-            let (ports, c, events) = (&self.ports, &mut self.c, &mut self.events);
+            let (link, c, events) = (&self.link, &mut self.c, &mut self.events);
             let got = wait_for(
-                &ports.state_in,
+                link,
                 self.opts.wait,
                 timeout.as_nanos() as u64,
                 self.shutdown,
@@ -414,7 +433,7 @@ impl Loop<'_> {
             };
             if !lockstep {
                 // Triggered: skip to the newest State already there (newest-sample semantics).
-                while let Some(next) = self.ports.state_in.receive()? {
+                while let Some(next) = self.link.receive()? {
                     if self.c.admit(&next, &mut self.events) {
                         s = next;
                     }
@@ -458,7 +477,7 @@ impl Loop<'_> {
         loop {
             let now = pacer.wait().woke_ns;
             let mut newest: Option<StateMsg> = None;
-            while let Some(s) = self.ports.state_in.receive()? {
+            while let Some(s) = self.link.receive()? {
                 if self.c.admit(&s, &mut self.events) {
                     newest = Some(s);
                 }

@@ -20,9 +20,8 @@ use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, spawn_logger};
 use hil_common::flight_stats::FlightStats;
 use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{
-    DomainGuard, Inbox, IpcError, IpcOptions, Outbox, open_node, remove_stale_resources,
-};
+use hil_common::ipc::{DomainGuard, IpcError, IpcOptions, open_node, remove_stale_resources};
+use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 use hil_common::log_writer::{RowSink, spawn_writer};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
@@ -77,6 +76,8 @@ pub struct LogOptions {
 pub struct PlantNodeOptions {
     pub topics: Topics,
     pub ipc: IpcOptions,
+    /// iceoryx2 (the framework), or a socket baseline.
+    pub transport: Transport,
     pub sync: SyncMode,
     /// Lockstep only: pace the steps at the plant rate instead of flat out.
     pub realtime: bool,
@@ -100,6 +101,8 @@ pub struct PlantNodeOptions {
 pub enum PlantNodeError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    #[error(transparent)]
+    Link(#[from] LinkError),
     #[error(transparent)]
     Plant(#[from] PlantError),
     #[error(transparent)]
@@ -198,15 +201,10 @@ impl Counters {
     }
 }
 
-struct Ports {
-    state_out: Outbox<StateMsg>,
-    cmd_in: Inbox<RotorCommand>,
-}
-
-struct Loop<'a> {
+struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
     opts: &'a PlantNodeOptions,
     shutdown: &'a Shutdown,
-    ports: Ports,
+    link: L,
     plant: Plant,
     stats: FlightStats,
     rows: Option<RowSink>,
@@ -222,27 +220,46 @@ struct Loop<'a> {
 
 /// Runs the plant process until the flight ends, a signal arrives or the peer fails.
 pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, PlantNodeError> {
-    let config = opts.ipc.config()?;
-    let cleaned = remove_stale_resources(&config)?;
-    if cleaned.dead_nodes > 0 {
-        tracing::info!(
-            "plant: removed the stale resources of {} dead iceoryx2 node(s) ({} failed)",
-            cleaned.removed,
-            cleaned.failed
-        );
+    match &opts.transport {
+        Transport::Iceoryx2 => {
+            let config = opts.ipc.config()?;
+            let cleaned = remove_stale_resources(&config)?;
+            if cleaned.dead_nodes > 0 {
+                tracing::info!(
+                    "plant: removed the stale resources of {} dead iceoryx2 node(s) ({} failed)",
+                    cleaned.removed,
+                    cleaned.failed
+                );
+            }
+            // Dropped last: once the node is gone, the last process out removes the domain's
+            // file.
+            let _domain = DomainGuard::new(&config);
+            let node = open_node(&format!("hil-plant-{}", opts.topics.run_id), &config)?;
+            let t = &opts.topics;
+            let link = IpcLink::open(
+                node,
+                (&t.state(), &t.state_event()),
+                (&t.rotor_cmd(), &t.rotor_cmd_event()),
+            )?;
+            run_on(link, opts, shutdown)
+        }
+        Transport::Udp { plant, controller } => {
+            run_on(SocketLink::udp(*plant, *controller)?, opts, shutdown)
+        }
+        Transport::Uds { plant, controller } => run_on(
+            SocketLink::uds(plant.clone(), controller.clone())?,
+            opts,
+            shutdown,
+        ),
     }
-    let run_id = opts.topics.run_id.to_string();
-    // Dropped last: once the node is gone, the last process out removes the domain's file.
-    let _domain = DomainGuard::new(&config);
-    let node = open_node(&format!("hil-plant-{run_id}"), &config)?;
-    let ports = Ports {
-        state_out: Outbox::open(&node, &opts.topics.state(), &opts.topics.state_event())?,
-        cmd_in: Inbox::open(
-            &node,
-            &opts.topics.rotor_cmd(),
-            &opts.topics.rotor_cmd_event(),
-        )?,
-    };
+}
+
+/// The plant process on one link.
+fn run_on<L: Link<StateMsg, RotorCommand>>(
+    link: L,
+    opts: &PlantNodeOptions,
+    shutdown: &Shutdown,
+) -> Result<PlantReport, PlantNodeError> {
     let start = opts.reference.start();
     let plant = Plant::new(
         opts.params,
@@ -263,7 +280,7 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
     };
     let (events, logger) = spawn_logger("plant", EVENT_RING);
 
-    let waited = wait_for_controller(&ports, opts, shutdown)?;
+    let waited = wait_for_controller(&link, opts, shutdown)?;
     if waited.is_none() {
         tracing::info!("plant: stopped by a signal before the controller came");
     }
@@ -273,7 +290,7 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
     let mut lp = Loop {
         opts,
         shutdown,
-        ports,
+        link,
         plant,
         stats: FlightStats::new(opts.timing.duration_s),
         rows,
@@ -356,7 +373,6 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
     logger.finish();
     drop(lp);
     drop(grant);
-    drop(node);
     Ok(PlantReport {
         summary,
         process,
@@ -365,14 +381,14 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
 }
 
 /// Waits until a controller publishes commands on this run; `None` if a signal came first.
-fn wait_for_controller(
-    ports: &Ports,
+fn wait_for_controller<L: Link<StateMsg, RotorCommand>>(
+    link: &L,
     opts: &PlantNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<Option<()>, PlantNodeError> {
     let start = monotonic_ns();
     let mut told = false;
-    while ports.cmd_in.writers() == 0 {
+    while !link.peer_present() {
         if shutdown.requested() {
             return Ok(None);
         }
@@ -397,7 +413,7 @@ fn wait_for_controller(
     Ok(Some(()))
 }
 
-impl Loop<'_> {
+impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     /// Publishes the State of the current step, written in place into a loaned sample.
     #[inline]
     fn publish(&mut self, extra_flags: u32) -> Result<u64, PlantNodeError> {
@@ -414,7 +430,7 @@ impl Loop<'_> {
             f |= flags::LOCKSTEP;
         }
         let seq = self.seq;
-        self.ports.state_out.send(StateMsg {
+        self.link.send(StateMsg {
             seq,
             session: self.session,
             step: k,
@@ -428,7 +444,7 @@ impl Loop<'_> {
         // The event (a syscall) is for a controller that sleeps until the State comes: in
         // lockstep and triggered, unless both spin. A free controller reads on its own clock.
         if self.opts.sync != SyncMode::Free && self.opts.wait != WaitStrategy::Spin {
-            self.ports.state_out.notify()?;
+            self.link.wake_peer()?;
         }
         self.seq += 1;
         Ok(seq)
@@ -508,15 +524,11 @@ impl Loop<'_> {
             last_start = Some(iter_start);
             let r = self.opts.reference.sample(self.plant.time());
             if k.is_multiple_of(self.opts.timing.ratio) {
-                let (session, ports, c, events) =
-                    (self.session, &self.ports, &mut self.c, &mut self.events);
-                let got = wait_for(
-                    &ports.cmd_in,
-                    self.opts.wait,
-                    timeout_ns,
-                    self.shutdown,
-                    |m| c.admit(m, session, events) && m.state_seq == seq,
-                )?;
+                let (session, link, c, events) =
+                    (self.session, &self.link, &mut self.c, &mut self.events);
+                let got = wait_for(link, self.opts.wait, timeout_ns, self.shutdown, |m| {
+                    c.admit(m, session, events) && m.state_seq == seq
+                })?;
                 match got {
                     Waited::Got(cmd) => {
                         self.latency
@@ -571,7 +583,7 @@ impl Loop<'_> {
         last_applied_state: u64,
     ) -> Result<Option<RotorCommand>, PlantNodeError> {
         let mut fresh: Option<RotorCommand> = None;
-        while let Some(cmd) = self.ports.cmd_in.receive()? {
+        while let Some(cmd) = self.link.receive()? {
             if !self.c.admit(&cmd, self.session, &mut self.events) {
                 continue;
             }
@@ -598,10 +610,10 @@ impl Loop<'_> {
         let arming_since = monotonic_ns();
         let first = loop {
             let seq = self.publish(0)?;
-            let (session, ports, c, events) =
-                (self.session, &self.ports, &mut self.c, &mut self.events);
+            let (session, link, c, events) =
+                (self.session, &self.link, &mut self.c, &mut self.events);
             let got = wait_for(
-                &ports.cmd_in,
+                link,
                 WaitStrategy::Sleep,
                 ARMING_REPUBLISH.as_nanos() as u64,
                 self.shutdown,
@@ -612,9 +624,7 @@ impl Loop<'_> {
                 Waited::Interrupted => return Ok(("signal", None)),
                 Waited::TimedOut => {
                     let waited = (monotonic_ns() - arming_since) as f64 / 1e9;
-                    if self.ports.cmd_in.writers() == 0
-                        || waited > self.opts.peer_timeout.as_secs_f64()
-                    {
+                    if !self.link.peer_present() || waited > self.opts.peer_timeout.as_secs_f64() {
                         return Err(PlantNodeError::NoFirstCommand {
                             waited,
                             topic: self.opts.topics.rotor_cmd(),
@@ -654,15 +664,11 @@ impl Loop<'_> {
                     0
                 })?;
                 published = true;
-                let (session, ports, c, events) =
-                    (self.session, &self.ports, &mut self.c, &mut self.events);
-                let got = wait_for(
-                    &ports.cmd_in,
-                    self.opts.wait,
-                    answer_budget,
-                    self.shutdown,
-                    |m| c.admit(m, session, events) && m.state_seq == seq,
-                )?;
+                let (session, link, c, events) =
+                    (self.session, &self.link, &mut self.c, &mut self.events);
+                let got = wait_for(link, self.opts.wait, answer_budget, self.shutdown, |m| {
+                    c.admit(m, session, events) && m.state_seq == seq
+                })?;
                 if let Waited::Got(cmd) = got {
                     self.latency
                         .record(monotonic_ns().saturating_sub(cmd.state_publish_ns));

@@ -47,6 +47,7 @@ pub fn options(
     let opts = ControllerNodeOptions {
         topics: args.run.topics(),
         ipc: args.run.ipc(),
+        transport: args.run.transport(),
         sync: args.run.sync.into(),
         wait,
         rt: args.rt.request(wait),

@@ -81,6 +81,26 @@ pub struct FlightArgs {
 }
 
 impl FlightArgs {
+    /// The same options as arguments, for a supervisor to pass on.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v: Vec<String> = vec![
+            "--law".into(),
+            law_name(self.law).into(),
+            "--reference".into(),
+            self.reference.clone(),
+            "--duration".into(),
+            self.duration.to_string(),
+            "--plant-rate".into(),
+            self.plant_rate.to_string(),
+            "--control-rate".into(),
+            self.control_rate.to_string(),
+        ];
+        if let Some(c) = &self.config {
+            v.extend(["--config".into(), c.display().to_string()]);
+        }
+        v
+    }
+
     /// The flight these options describe; every refusal is bad input.
     pub fn flight(&self) -> Result<Flight, Failure> {
         let config = Config::load(self.config.as_deref()).map_err(input)?;

@@ -73,6 +73,7 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
     Ok(PlantNodeOptions {
         topics: args.run.topics(),
         ipc: args.run.ipc(),
+        transport: args.run.transport(),
         sync,
         realtime: args.realtime,
         wait,

@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use clap::{Args, ValueEnum};
 use hil_common::ipc::{DEFAULT_PREFIX, IpcOptions};
+use hil_common::link::Transport;
 use hil_common::pacer::WaitStrategy;
 use hil_common::rt::RtRequest;
 use hil_common::sync::SyncMode;
@@ -50,6 +51,16 @@ impl From<WaitArg> for WaitStrategy {
     }
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TransportArg {
+    /// iceoryx2 shared memory, zero-copy: the framework.
+    Iceoryx2,
+    /// UDP on 127.0.0.1 (a baseline for `hil bench`).
+    Udp,
+    /// Unix datagram sockets (a baseline for `hil bench`).
+    Uds,
+}
+
 fn run_id(s: &str) -> Result<RunId, String> {
     s.parse()
         .map_err(|e: hil_common::topics::BadRunId| e.to_string())
@@ -85,6 +96,16 @@ pub struct RunArgs {
     /// How a loop waits for its next deadline (and, in lockstep, for its peer).
     #[arg(long, value_enum, default_value = "hybrid")]
     pub wait: WaitArg,
+    /// What carries the messages. The sockets are the baselines the framework is measured
+    /// against.
+    #[arg(long, value_enum, default_value = "iceoryx2")]
+    pub transport: TransportArg,
+    /// `--transport udp`: the plant's port on 127.0.0.1; the controller's is the next one.
+    #[arg(long, default_value_t = 47800, value_name = "PORT", value_parser = clap::value_parser!(u16).range(1..65535))]
+    pub udp_port: u16,
+    /// `--transport uds`: the folder of the two socket files (default: the temp folder).
+    #[arg(long, value_name = "DIR")]
+    pub uds_dir: Option<std::path::PathBuf>,
     /// How long to wait for the peer process to appear (s).
     #[arg(long, default_value = "30", value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
     pub peer_timeout: f64,
@@ -100,6 +121,53 @@ impl RunArgs {
             root: self.iox2_root.clone(),
         }
     }
+    pub fn transport(&self) -> Transport {
+        match self.transport {
+            TransportArg::Iceoryx2 => Transport::Iceoryx2,
+            TransportArg::Udp => {
+                let at = |port: u16| std::net::SocketAddr::from(([127, 0, 0, 1], port));
+                Transport::Udp {
+                    plant: at(self.udp_port),
+                    controller: at(self.udp_port + 1),
+                }
+            }
+            TransportArg::Uds => {
+                let dir = self.uds_dir.clone().unwrap_or_else(std::env::temp_dir);
+                Transport::Uds {
+                    plant: dir.join(format!("hil-{}-plant.sock", self.run_id)),
+                    controller: dir.join(format!("hil-{}-controller.sock", self.run_id)),
+                }
+            }
+        }
+    }
+
+    /// The same options as arguments, for a supervisor to pass on.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v: Vec<String> = vec![
+            "--run-id".into(),
+            self.run_id.to_string(),
+            "--iox2-prefix".into(),
+            self.iox2_prefix.clone(),
+            "--sync".into(),
+            self.sync_name().into(),
+            "--wait".into(),
+            WaitStrategy::from(self.wait).to_string(),
+            "--transport".into(),
+            Transport::name(&self.transport()).into(),
+            "--udp-port".into(),
+            self.udp_port.to_string(),
+            "--peer-timeout".into(),
+            self.peer_timeout.to_string(),
+        ];
+        if let Some(root) = &self.iox2_root {
+            v.extend(["--iox2-root".into(), root.clone()]);
+        }
+        if let Some(dir) = &self.uds_dir {
+            v.extend(["--uds-dir".into(), dir.display().to_string()]);
+        }
+        v
+    }
+
     pub fn sync_name(&self) -> &'static str {
         SyncMode::from(self.sync).name()
     }

@@ -216,37 +216,9 @@ impl Proc {
 
 /// The arguments both children get: the flight and the run.
 fn common_args(a: &RunCmdArgs) -> Vec<String> {
-    let f = &a.flight;
-    let r = &a.run;
-    let mut v: Vec<String> = vec![
-        "--law".into(),
-        super::flight_args::law_name(f.law).into(),
-        "--reference".into(),
-        f.reference.clone(),
-        "--duration".into(),
-        f.duration.to_string(),
-        "--plant-rate".into(),
-        f.plant_rate.to_string(),
-        "--control-rate".into(),
-        f.control_rate.to_string(),
-        "--run-id".into(),
-        r.run_id.to_string(),
-        "--iox2-prefix".into(),
-        r.iox2_prefix.clone(),
-        "--sync".into(),
-        format!("{:?}", r.sync).to_lowercase(),
-        "--wait".into(),
-        format!("{:?}", r.wait).to_lowercase(),
-        "--peer-timeout".into(),
-        r.peer_timeout.to_string(),
-        "--json".into(),
-    ];
-    if let Some(c) = &f.config {
-        v.extend(["--config".into(), c.display().to_string()]);
-    }
-    if let Some(root) = &r.iox2_root {
-        v.extend(["--iox2-root".into(), root.clone()]);
-    }
+    let mut v = a.flight.to_args();
+    v.extend(a.run.to_args());
+    v.push("--json".into());
     if let Some(p) = a.rt_priority {
         v.extend(["--rt-priority".into(), p.to_string()]);
     }

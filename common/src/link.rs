@@ -1,0 +1,390 @@
+//! One end of the plant–controller exchange, whatever carries it: iceoryx2 shared memory (the
+//! framework), or a UDP or Unix datagram socket (the baselines `hil bench` compares it with). The
+//! loops are generic over [`Link`], so a benchmark swaps the transport and nothing else.
+//!
+//! The socket links send the bytes of the same `#[repr(C)]` messages: they copy them through the
+//! kernel twice, which is exactly what the comparison is about.
+
+use std::fmt::Debug;
+use std::io;
+use std::net::{SocketAddr, UdpSocket};
+use std::os::fd::AsRawFd;
+use std::os::unix::net::UnixDatagram;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use iceoryx2::node::Node;
+use iceoryx2::prelude::{ZeroCopySend, ipc};
+use thiserror::Error;
+
+use crate::ipc::{Inbox, IpcError, Outbox};
+use crate::messages::{RotorCommand, State};
+
+#[derive(Debug, Error)]
+pub enum LinkError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("{what} on {endpoint}: {source}")]
+    Socket {
+        what: &'static str,
+        endpoint: String,
+        source: io::Error,
+    },
+}
+
+/// Which transport carries a run, and where.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum Transport {
+    /// iceoryx2 shared memory: the framework.
+    #[default]
+    Iceoryx2,
+    /// UDP on 127.0.0.1: the plant binds `plant`, the controller `controller`.
+    Udp {
+        plant: SocketAddr,
+        controller: SocketAddr,
+    },
+    /// Unix datagram sockets at these paths.
+    Uds { plant: PathBuf, controller: PathBuf },
+}
+
+impl Transport {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::Udp { .. } => "udp",
+            Transport::Uds { .. } => "uds",
+        }
+    }
+}
+
+/// Sends `Out`, takes `In`. Every method is allocation-free after construction.
+pub trait Link<Out, In> {
+    fn send(&self, msg: Out) -> Result<(), LinkError>;
+    /// Wakes a peer that sleeps on [`Link::wait`] (a no-op where the send itself wakes it).
+    fn wake_peer(&self) -> Result<(), LinkError>;
+    /// The oldest message not yet taken.
+    fn receive(&self) -> Result<Option<In>, LinkError>;
+    /// Sleeps until a message may be there or `timeout` passes.
+    fn wait(&self, timeout: Duration) -> Result<bool, LinkError>;
+    /// Whether a peer is there (iceoryx2 knows; a socket cannot tell, and says yes).
+    fn peer_present(&self) -> bool;
+    /// `iceoryx2`, `udp` or `uds`.
+    fn transport(&self) -> &'static str;
+}
+
+/// The messages as bytes on a socket. Both are `#[repr(C)]` with only 8-byte fields (two `u32`
+/// side by side), so they have no padding and every bit pattern is a valid value.
+pub trait Wire: Copy + Sized {
+    fn as_bytes(&self) -> &[u8] {
+        // Safety: Self is a padding-free repr(C) struct of plain numbers (see the trait doc).
+        unsafe { std::slice::from_raw_parts((self as *const Self).cast::<u8>(), size_of::<Self>()) }
+    }
+    /// The message in `bytes`, or `None` if the length is not the message's.
+    fn from_bytes(bytes: &[u8]) -> Option<Self> {
+        if bytes.len() != size_of::<Self>() {
+            return None;
+        }
+        // Safety: the length matches and any bit pattern is a valid Self (see the trait doc).
+        Some(unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<Self>()) })
+    }
+}
+
+impl Wire for State {}
+impl Wire for RotorCommand {}
+
+/// The framework's link: iceoryx2 publish-subscribe plus the paired events.
+pub struct IpcLink<
+    Out: Debug + ZeroCopySend + Copy + 'static,
+    In: Debug + ZeroCopySend + Copy + 'static,
+> {
+    pub out: Outbox<Out>,
+    pub inbox: Inbox<In>,
+    // Dropped last: the ports use the node's shared state.
+    _node: Node<ipc::Service>,
+}
+
+impl<Out, In> IpcLink<Out, In>
+where
+    Out: Debug + ZeroCopySend + Copy + 'static,
+    In: Debug + ZeroCopySend + Copy + 'static,
+{
+    /// Opens the inbox first: once the peer sees our outbox, we already listen to it.
+    pub fn open(
+        node: Node<ipc::Service>,
+        out: (&str, &str),
+        inbox: (&str, &str),
+    ) -> Result<Self, LinkError> {
+        let inbox = Inbox::open(&node, inbox.0, inbox.1)?;
+        let out = Outbox::open(&node, out.0, out.1)?;
+        Ok(Self {
+            out,
+            inbox,
+            _node: node,
+        })
+    }
+}
+
+impl<Out, In> Link<Out, In> for IpcLink<Out, In>
+where
+    Out: Debug + ZeroCopySend + Copy + 'static,
+    In: Debug + ZeroCopySend + Copy + 'static,
+{
+    #[inline]
+    fn send(&self, msg: Out) -> Result<(), LinkError> {
+        Ok(self.out.send(msg)?)
+    }
+    #[inline]
+    fn wake_peer(&self) -> Result<(), LinkError> {
+        Ok(self.out.notify()?)
+    }
+    #[inline]
+    fn receive(&self) -> Result<Option<In>, LinkError> {
+        Ok(self.inbox.receive()?)
+    }
+    #[inline]
+    fn wait(&self, timeout: Duration) -> Result<bool, LinkError> {
+        Ok(self.inbox.wait(timeout)?)
+    }
+    /// A publisher on our inbox: the peer's outbox.
+    fn peer_present(&self) -> bool {
+        self.inbox.writers() > 0
+    }
+    fn transport(&self) -> &'static str {
+        "iceoryx2"
+    }
+}
+
+/// A datagram socket of either kind.
+enum Sock {
+    /// Connected to the peer: it sends only there and receives only from there.
+    Udp(UdpSocket),
+    /// Sends to the peer's path (which may not exist yet).
+    Uds(UnixDatagram, PathBuf),
+}
+
+/// A baseline link over a datagram socket, non-blocking, polled or slept on with poll(2).
+pub struct SocketLink<Out: Wire, In: Wire> {
+    sock: Sock,
+    endpoint: String,
+    /// Removed on drop (the socket file of a Unix datagram socket).
+    path: Option<PathBuf>,
+    _types: std::marker::PhantomData<(Out, In)>,
+}
+
+/// Largest datagram taken: a bigger one is not a message of ours (and is refused).
+const MAX_DATAGRAM: usize = 512;
+
+impl<Out: Wire, In: Wire> SocketLink<Out, In> {
+    /// UDP on `local`, sending to and accepting only from `peer`.
+    pub fn udp(local: SocketAddr, peer: SocketAddr) -> Result<Self, LinkError> {
+        let endpoint = format!("udp {local} -> {peer}");
+        let err = |what, source| LinkError::Socket {
+            what,
+            endpoint: endpoint.clone(),
+            source,
+        };
+        let s = UdpSocket::bind(local).map_err(|e| err("bind", e))?;
+        s.connect(peer).map_err(|e| err("connect", e))?;
+        s.set_nonblocking(true)
+            .map_err(|e| err("set_nonblocking", e))?;
+        Ok(Self {
+            sock: Sock::Udp(s),
+            endpoint,
+            path: None,
+            _types: std::marker::PhantomData,
+        })
+    }
+
+    /// A Unix datagram socket at `local`, sending to `peer`.
+    pub fn uds(local: PathBuf, peer: PathBuf) -> Result<Self, LinkError> {
+        let endpoint = format!("uds {} -> {}", local.display(), peer.display());
+        let err = |what, source| LinkError::Socket {
+            what,
+            endpoint: endpoint.clone(),
+            source,
+        };
+        // A socket file left by a killed process of the same run would refuse the bind.
+        let _ = std::fs::remove_file(&local);
+        let s = UnixDatagram::bind(&local).map_err(|e| err("bind", e))?;
+        s.set_nonblocking(true)
+            .map_err(|e| err("set_nonblocking", e))?;
+        Ok(Self {
+            sock: Sock::Uds(s, peer),
+            endpoint,
+            path: Some(local),
+            _types: std::marker::PhantomData,
+        })
+    }
+
+    fn fd(&self) -> i32 {
+        match &self.sock {
+            Sock::Udp(s) => s.as_raw_fd(),
+            Sock::Uds(s, _) => s.as_raw_fd(),
+        }
+    }
+
+    #[cold]
+    fn io(&self, what: &'static str, source: io::Error) -> LinkError {
+        LinkError::Socket {
+            what,
+            endpoint: self.endpoint.clone(),
+            source,
+        }
+    }
+}
+
+/// A send that found no peer yet: the message is lost, as a datagram to nobody is.
+fn no_peer(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::ConnectionRefused | io::ErrorKind::NotFound | io::ErrorKind::WouldBlock
+    )
+}
+
+impl<Out: Wire, In: Wire> Link<Out, In> for SocketLink<Out, In> {
+    #[inline]
+    fn send(&self, msg: Out) -> Result<(), LinkError> {
+        let r = match &self.sock {
+            Sock::Udp(s) => s.send(msg.as_bytes()),
+            Sock::Uds(s, peer) => s.send_to(msg.as_bytes(), peer),
+        };
+        match r {
+            Ok(_) => Ok(()),
+            Err(e) if no_peer(&e) => Ok(()),
+            Err(e) => Err(self.io("send", e)),
+        }
+    }
+
+    #[inline]
+    fn wake_peer(&self) -> Result<(), LinkError> {
+        // The datagram itself wakes a peer in poll(2).
+        Ok(())
+    }
+
+    #[inline]
+    fn receive(&self) -> Result<Option<In>, LinkError> {
+        let mut buf = [0u8; MAX_DATAGRAM];
+        loop {
+            let r = match &self.sock {
+                Sock::Udp(s) => s.recv(&mut buf),
+                Sock::Uds(s, _) => s.recv(&mut buf),
+            };
+            match r {
+                // A datagram of the wrong length is not ours: skip it.
+                Ok(n) => match In::from_bytes(&buf[..n]) {
+                    Some(m) => return Ok(Some(m)),
+                    None => continue,
+                },
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(None),
+                // An ICMP "port unreachable" for an earlier send: the peer is not there yet.
+                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => return Ok(None),
+                Err(e) => return Err(self.io("recv", e)),
+            }
+        }
+    }
+
+    #[inline]
+    fn wait(&self, timeout: Duration) -> Result<bool, LinkError> {
+        let mut pfd = libc::pollfd {
+            fd: self.fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ms = timeout.as_millis().clamp(1, i32::MAX as u128) as i32;
+        // Safety: one valid pollfd for the duration of the call.
+        let n = unsafe { libc::poll(&mut pfd, 1, ms) };
+        if n < 0 {
+            let e = io::Error::last_os_error();
+            if e.kind() == io::ErrorKind::Interrupted {
+                return Ok(false);
+            }
+            return Err(self.io("poll", e));
+        }
+        Ok(n > 0)
+    }
+
+    fn peer_present(&self) -> bool {
+        true
+    }
+
+    fn transport(&self) -> &'static str {
+        match self.sock {
+            Sock::Udp(_) => "udp",
+            Sock::Uds(..) => "uds",
+        }
+    }
+}
+
+impl<Out: Wire, In: Wire> Drop for SocketLink<Out, In> {
+    fn drop(&mut self) {
+        if let Some(p) = &self.path {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(seq: u64) -> State {
+        State {
+            seq,
+            session: 7,
+            step: seq,
+            sim_time: seq as f64 * 1e-3,
+            publish_ns: 1,
+            flags: 3,
+            _reserved: 0,
+            x: [0.5; 12],
+            omega: [200.0; 4],
+        }
+    }
+
+    #[test]
+    fn messages_cross_a_socket_as_their_own_bytes() {
+        let s = state(42);
+        assert_eq!(State::from_bytes(s.as_bytes()), Some(s));
+        assert_eq!(State::from_bytes(&s.as_bytes()[1..]), None);
+    }
+
+    #[test]
+    fn a_udp_link_pair_delivers_in_order_and_ignores_foreign_datagrams() {
+        let a: SocketAddr = "127.0.0.1:0".parse().unwrap();
+        // Bind both with port 0 first to learn free ports, then connect them to each other.
+        let pa = UdpSocket::bind(a).unwrap().local_addr().unwrap();
+        let pb = UdpSocket::bind(a).unwrap().local_addr().unwrap();
+        let plant: SocketLink<State, RotorCommand> = SocketLink::udp(pa, pb).unwrap();
+        let ctl: SocketLink<RotorCommand, State> = SocketLink::udp(pb, pa).unwrap();
+        assert_eq!(ctl.receive().unwrap(), None);
+        for k in 0..5 {
+            plant.send(state(k)).unwrap();
+        }
+        // A datagram from a third socket is not from the connected peer: the kernel drops it.
+        UdpSocket::bind(a).unwrap().send_to(b"garbage", pb).unwrap();
+        assert!(ctl.wait(Duration::from_millis(500)).unwrap());
+        for k in 0..5 {
+            assert_eq!(ctl.receive().unwrap().map(|s| s.seq), Some(k));
+        }
+        assert_eq!(ctl.receive().unwrap(), None);
+    }
+
+    #[test]
+    fn a_uds_link_pair_delivers_and_removes_its_socket_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let (pa, pb) = (dir.path().join("plant.sock"), dir.path().join("ctl.sock"));
+        {
+            let plant: SocketLink<State, RotorCommand> =
+                SocketLink::uds(pa.clone(), pb.clone()).unwrap();
+            // Sent before the peer exists: lost, not an error.
+            plant.send(state(0)).unwrap();
+            let ctl: SocketLink<RotorCommand, State> =
+                SocketLink::uds(pb.clone(), pa.clone()).unwrap();
+            plant.send(state(1)).unwrap();
+            assert!(ctl.wait(Duration::from_millis(500)).unwrap());
+            assert_eq!(ctl.receive().unwrap().map(|s| s.seq), Some(1));
+            assert!(pa.exists() && pb.exists());
+        }
+        assert!(!pa.exists() && !pb.exists());
+    }
+}
