@@ -126,11 +126,55 @@ impl LatencyHistogram {
     pub fn inner(&self) -> &Histogram<u64> {
         &self.inner
     }
+
+    /// The histogram in HdrHistogram's V2 serial form, base64-encoded: how a process hands its
+    /// whole distribution to a benchmark. Not for the hot path (it allocates).
+    pub fn to_base64(&self) -> String {
+        use base64::Engine as _;
+        use hdrhistogram::serialization::{Serializer as _, V2Serializer};
+        let mut bytes = Vec::new();
+        // Serializing into a Vec cannot fail for a histogram built by `new`.
+        if V2Serializer::new()
+            .serialize(&self.inner, &mut bytes)
+            .is_err()
+        {
+            bytes.clear();
+        }
+        base64::engine::general_purpose::STANDARD.encode(bytes)
+    }
+
+    /// Reads back [`LatencyHistogram::to_base64`]; `None` if the text is not one.
+    pub fn from_base64(text: &str) -> Option<Histogram<u64>> {
+        use base64::Engine as _;
+        let bytes = base64::engine::general_purpose::STANDARD
+            .decode(text)
+            .ok()?;
+        hdrhistogram::serialization::Deserializer::new()
+            .deserialize(&mut bytes.as_slice())
+            .ok()
+    }
 }
 
 impl Default for LatencyHistogram {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+#[cfg(test)]
+mod serial_tests {
+    use super::*;
+
+    #[test]
+    fn a_histogram_survives_its_base64_form() {
+        let mut h = LatencyHistogram::new();
+        for v in [120u64, 950, 1_000, 5_000_000] {
+            h.record(v);
+        }
+        let back = LatencyHistogram::from_base64(&h.to_base64()).unwrap();
+        assert_eq!(back.len(), 4);
+        assert_eq!(back.max(), h.inner().max());
+        assert!(LatencyHistogram::from_base64("not base64!").is_none());
     }
 }
 

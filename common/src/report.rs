@@ -71,4 +71,19 @@ pub struct ProcessFigures {
     pub rt: Vec<RtItem>,
     /// How the loop ended: `completed`, `end-of-run`, `signal`, `diverged`, `peer-lost`.
     pub ended: String,
+    /// The transport: `iceoryx2`, `udp`, `uds`.
+    pub transport: String,
+    /// Every histogram whole (base64 V2), when asked for (`--histograms`): for `hil bench`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub histograms: Option<std::collections::BTreeMap<String, String>>,
+}
+
+/// `{name: base64 V2 histogram}` for [`ProcessFigures::histograms`].
+pub fn histogram_map(
+    pairs: &[(&str, &crate::histogram::LatencyHistogram)],
+) -> std::collections::BTreeMap<String, String> {
+    pairs
+        .iter()
+        .map(|(name, h)| ((*name).to_owned(), h.to_base64()))
+        .collect()
 }

@@ -22,7 +22,7 @@ use hil_common::ipc::{DomainGuard, IpcError, IpcOptions, open_node, remove_stale
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
-use hil_common::report::ProcessFigures;
+use hil_common::report::{ProcessFigures, histogram_map};
 use hil_common::rt::{self, RtError, RtRequest};
 use hil_common::shutdown::Shutdown;
 use hil_common::sync::SyncMode;
@@ -48,6 +48,8 @@ pub struct ControllerNodeOptions {
     pub state_timeout: Duration,
     /// How long to wait for the plant to appear, and the longest silence tolerated after.
     pub peer_timeout: Duration,
+    /// Put every histogram whole into the report (for `hil bench`).
+    pub export_histograms: bool,
 }
 
 #[derive(Debug, Error)]
@@ -242,27 +244,20 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
     let (ended, allocations) = outcome?;
     let paced = opts.sync == SyncMode::Free;
     let ps = pacer.stats();
+    let (wake, period, step) = if paced {
+        (&ps.wake_late, &ps.period, &ps.step)
+    } else {
+        (&lp.wake_late, &lp.period, &lp.step_time)
+    };
     let process = ProcessFigures {
         pid: std::process::id(),
         sync: opts.sync.to_string(),
         wait: opts.wait.to_string(),
         steps: lp.seq,
         overruns: ps.overruns,
-        wake_late_ns: if paced {
-            ps.wake_late.summary()
-        } else {
-            lp.wake_late.summary()
-        },
-        period_ns: if paced {
-            ps.period.summary()
-        } else {
-            lp.period.summary()
-        },
-        step_ns: if paced {
-            ps.step.summary()
-        } else {
-            lp.step_time.summary()
-        },
+        wake_late_ns: wake.summary(),
+        period_ns: period.summary(),
+        step_ns: step.summary(),
         compute_ns: Some(lp.compute.summary()),
         latency_ns: None,
         stale_commands: None,
@@ -283,6 +278,15 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
         dropped_log_rows: lp.events.dropped(),
         rt: grant.items.clone(),
         ended: ended.into(),
+        transport: lp.link.transport().into(),
+        histograms: opts.export_histograms.then(|| {
+            histogram_map(&[
+                ("compute_ns", &lp.compute),
+                ("wake_late_ns", wake),
+                ("period_ns", period),
+                ("step_ns", step),
+            ])
+        }),
     };
     let last_sim_time = lp.last_sim_time;
     logger.finish();

@@ -26,7 +26,7 @@ use hil_common::log_writer::{RowSink, spawn_writer};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::reference::{RefSample, Reference};
-use hil_common::report::{FlightSummary, ProcessFigures};
+use hil_common::report::{FlightSummary, ProcessFigures, histogram_map};
 use hil_common::rt::{self, RtError, RtRequest};
 use hil_common::runlog::{RunLogError, RunRow};
 use hil_common::shutdown::Shutdown;
@@ -95,6 +95,8 @@ pub struct PlantNodeOptions {
     /// How long to wait for the controller to appear.
     pub peer_timeout: Duration,
     pub log: Option<LogOptions>,
+    /// Put every histogram whole into the report (for `hil bench`).
+    pub export_histograms: bool,
 }
 
 #[derive(Debug, Error)]
@@ -321,6 +323,11 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     let paced = opts.sync != SyncMode::Lockstep || opts.realtime;
     let ps = pacer.stats();
     let steps = lp.plant.steps();
+    let (period, step) = if paced {
+        (&ps.period, &ps.step)
+    } else {
+        (&lp.period, &lp.step_time)
+    };
     let process = ProcessFigures {
         pid: std::process::id(),
         sync: opts.sync.to_string(),
@@ -328,16 +335,8 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         steps,
         overruns: ps.overruns,
         wake_late_ns: ps.wake_late.summary(),
-        period_ns: if paced {
-            ps.period.summary()
-        } else {
-            lp.period.summary()
-        },
-        step_ns: if paced {
-            ps.step.summary()
-        } else {
-            lp.step_time.summary()
-        },
+        period_ns: period.summary(),
+        step_ns: step.summary(),
         compute_ns: None,
         latency_ns: Some(lp.latency.summary()),
         stale_commands: Some(lp.c.stale),
@@ -358,6 +357,15 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         dropped_log_rows: dropped_rows,
         rt: grant.items.clone(),
         ended: ended.into(),
+        transport: lp.link.transport().into(),
+        histograms: opts.export_histograms.then(|| {
+            histogram_map(&[
+                ("latency_ns", &lp.latency),
+                ("wake_late_ns", &ps.wake_late),
+                ("period_ns", period),
+                ("step_ns", step),
+            ])
+        }),
     };
     let summary = FlightSummary {
         law: opts.law.clone(),

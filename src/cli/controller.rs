@@ -54,6 +54,7 @@ pub fn options(
         timing: flight.timing,
         state_timeout,
         peer_timeout: args.run.peer_timeout(),
+        export_histograms: args.run.histograms,
     };
     Ok((controller, opts))
 }

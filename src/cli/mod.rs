@@ -1,5 +1,6 @@
 //! Subcommands, and how a failure becomes a message and an exit code.
 
+mod bench;
 mod controller;
 mod flight_args;
 mod gains;
@@ -26,6 +27,7 @@ pub struct Cli {
 enum Command {
     Sim(sim::SimArgs),
     Run(run::RunCmdArgs),
+    Bench(bench::BenchArgs),
     Plant(plant::PlantArgs),
     Controller(controller::ControllerArgs),
     Gains(gains::GainsArgs),
@@ -36,6 +38,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Sim(args) => sim::run(args),
         Command::Run(args) => run::run(args),
+        Command::Bench(args) => bench::run(args),
         Command::Plant(args) => plant::run(args),
         Command::Controller(args) => controller::run(args),
         Command::Gains(args) => gains::run(args),

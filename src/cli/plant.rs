@@ -89,6 +89,7 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
             FailsafeArg::Zero => FailsafeMode::Zero,
         },
         peer_timeout: args.run.peer_timeout(),
+        export_histograms: args.run.histograms,
         log: args.out.clone().map(|path| LogOptions {
             path,
             decimate: args.decimate,

@@ -106,6 +106,9 @@ pub struct RunArgs {
     /// `--transport uds`: the folder of the two socket files (default: the temp folder).
     #[arg(long, value_name = "DIR")]
     pub uds_dir: Option<std::path::PathBuf>,
+    /// Put every histogram whole (HdrHistogram V2, base64) into the JSON report, for `hil bench`.
+    #[arg(long, hide = true)]
+    pub histograms: bool,
     /// How long to wait for the peer process to appear (s).
     #[arg(long, default_value = "30", value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
     pub peer_timeout: f64,
@@ -161,6 +164,9 @@ impl RunArgs {
         ];
         if let Some(root) = &self.iox2_root {
             v.extend(["--iox2-root".into(), root.clone()]);
+        }
+        if self.histograms {
+            v.push("--histograms".into());
         }
         if let Some(dir) = &self.uds_dir {
             v.extend(["--uds-dir".into(), dir.display().to_string()]);

@@ -74,7 +74,7 @@ pub struct RunCmdArgs {
     pub plot: Option<PathBuf>,
 }
 
-fn cpus(s: &str) -> Result<(usize, usize), String> {
+pub fn cpus(s: &str) -> Result<(usize, usize), String> {
     let bad = || format!("`{s}` is not `PLANT,CONTROLLER` (two CPU numbers, e.g. 0,1)");
     let (a, b) = s.split_once(',').ok_or_else(bad)?;
     Ok((

@@ -1,0 +1,180 @@
+//! `hil bench`: the latency and jitter of every controller step, with the plant pinned to one
+//! core and the controller to the other, as two processes of the real binary, for every case of
+//! a matrix (laws × sync modes × wait strategies), side by side in one run with the same loops
+//! over UDP and Unix datagram sockets and with the floor (the raw iceoryx2 round trip and a bare
+//! timer loop).
+//!
+//! Every figure is a percentile over many steps, read from hdrhistograms with nanosecond
+//! resolution; no single timing is reported.
+
+pub mod case;
+pub mod floor;
+pub mod hgrm;
+pub mod machine;
+pub mod percentile_plot;
+pub mod report;
+pub mod runner;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use hdrhistogram::Histogram;
+use thiserror::Error;
+
+use case::Case;
+use report::{BenchReport, CaseReport, Floor, Settings};
+use runner::{CaseResult, RunOptions};
+
+#[derive(Debug, Error)]
+pub enum BenchError {
+    #[error("cannot start `hil {role}`: {source}")]
+    Spawn {
+        role: String,
+        source: std::io::Error,
+    },
+    #[error("case {case}: the {role} failed: {message}")]
+    Case {
+        case: String,
+        role: String,
+        message: String,
+    },
+    #[error("the floor measurement failed: {0}")]
+    Floor(String),
+    #[error("cannot write {path}: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot draw {path}: {message}")]
+    Plot { path: PathBuf, message: String },
+}
+
+/// What a benchmark runs.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    pub run: RunOptions,
+    pub cases: Vec<Case>,
+    /// Round trips of the raw iceoryx2 floor.
+    pub floor_round_trips: u64,
+}
+
+/// Everything measured, with the whole histograms for the `.hgrm` files and the plot.
+pub struct Bench {
+    pub report: BenchReport,
+    pub results: Vec<CaseResult>,
+    pub floor_round_trip: Histogram<u64>,
+    pub floor_timer: Histogram<u64>,
+}
+
+/// Runs the floor, then every case; `progress(done, total, what)` after each step.
+pub fn run(
+    opts: &BenchOptions,
+    progress: &mut dyn FnMut(usize, usize, &str),
+) -> Result<Bench, BenchError> {
+    let total = opts.cases.len() + 2;
+    let r = &opts.run;
+    progress(0, total, "floor: raw iceoryx2 round trip");
+    let floor_round_trip = floor::iceoryx2_round_trip(&r.prefix, r.cpus, opts.floor_round_trips)?;
+    progress(1, total, "floor: bare timer loop");
+    let floor_timer = floor::timer_loop(r.cpus.1, r.rate_hz, r.duration_s, r.rt_priority);
+    let mut results = Vec::with_capacity(opts.cases.len());
+    for (i, case) in opts.cases.iter().enumerate() {
+        progress(2 + i, total, &case.name());
+        results.push(runner::run_case(r, case, i)?);
+    }
+    progress(total, total, "done");
+    let cases: Vec<CaseReport> = results.iter().map(CaseReport::new).collect();
+    let granted = results.first().map_or(serde_json::Value::Null, |f| {
+        serde_json::json!({
+            "plant": f.plant["processes"]["plant"]["rt"],
+            "controller": f.controller["processes"]["controller"]["rt"],
+        })
+    });
+    let report = BenchReport {
+        machine: machine::Machine::describe(),
+        settings: Settings {
+            rate_hz: r.rate_hz,
+            duration_s: r.duration_s,
+            cpus: r.cpus,
+            rt_priority: r.rt_priority,
+            cpu_dma_latency: r.cpu_dma_latency,
+            granted,
+        },
+        ratios: report::ratios(&cases),
+        cases,
+        floor: Floor {
+            iceoryx2_round_trip_ns: report::summary(Some(&floor_round_trip)),
+            timer_loop_wake_late_ns: report::summary(Some(&floor_timer)),
+        },
+    };
+    Ok(Bench {
+        report,
+        results,
+        floor_round_trip,
+        floor_timer,
+    })
+}
+
+impl Bench {
+    /// Every histogram by file stem: `<case>--<metric>` and `floor--<what>`.
+    pub fn histograms(&self) -> BTreeMap<String, &Histogram<u64>> {
+        let mut m = BTreeMap::new();
+        for r in &self.results {
+            for (name, h) in &r.hist {
+                m.insert(format!("{}--{}", r.case.name().replace('/', "_"), name), h);
+            }
+        }
+        m.insert(
+            "floor--iceoryx2_round_trip_ns".into(),
+            &self.floor_round_trip,
+        );
+        m.insert("floor--timer_loop_wake_late_ns".into(), &self.floor_timer);
+        m
+    }
+
+    /// One `.hgrm` percentile distribution (µs) per histogram into `dir`.
+    pub fn write_hgrm(&self, dir: &Path) -> Result<usize, BenchError> {
+        let err = |path: &Path, source| BenchError::Write {
+            path: path.to_owned(),
+            source,
+        };
+        std::fs::create_dir_all(dir).map_err(|e| err(dir, e))?;
+        let all = self.histograms();
+        for (stem, h) in &all {
+            let path = dir.join(format!("{stem}.hgrm"));
+            hgrm::write_hgrm(h, &path, 1000.0).map_err(|e| err(&path, e))?;
+        }
+        Ok(all.len())
+    }
+
+    /// State → command latency against percentile, one line per case, and the floor.
+    pub fn plot(&self, out: &Path) -> Result<(), BenchError> {
+        let mut series: Vec<percentile_plot::Series<'_>> = self
+            .results
+            .iter()
+            .filter_map(|r| {
+                r.hist.get("latency_ns").map(|h| percentile_plot::Series {
+                    label: r.case.name(),
+                    hist: h,
+                })
+            })
+            .collect();
+        series.push(percentile_plot::Series {
+            label: "floor: raw iceoryx2 round trip".into(),
+            hist: &self.floor_round_trip,
+        });
+        let m = &self.report.machine;
+        let title = format!(
+            "State → command latency, {} Hz, plant on CPU {}, controller on CPU {} ({}, {} cores)",
+            self.report.settings.rate_hz,
+            self.report.settings.cpus.0,
+            self.report.settings.cpus.1,
+            m.cpu_model,
+            m.cores
+        );
+        percentile_plot::plot_percentiles(&series, &title, out).map_err(|e| BenchError::Plot {
+            path: out.to_owned(),
+            message: e.to_string(),
+        })
+    }
+}

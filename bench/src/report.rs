@@ -1,0 +1,293 @@
+//! The benchmark's report: the JSON shape, the table on stdout, the ratios.
+
+use std::fmt::Write as _;
+
+use hdrhistogram::Histogram;
+use hil_common::histogram::LatencySummary;
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::machine::Machine;
+use crate::runner::CaseResult;
+
+/// The percentiles of a histogram in ns, the shape of every `*_ns` in the JSON.
+pub fn summary(h: Option<&Histogram<u64>>) -> LatencySummary {
+    match h {
+        Some(h) if !h.is_empty() => LatencySummary {
+            count: h.len(),
+            mean: h.mean(),
+            p50: h.value_at_quantile(0.50),
+            p90: h.value_at_quantile(0.90),
+            p99: h.value_at_quantile(0.99),
+            p999: h.value_at_quantile(0.999),
+            p9999: h.value_at_quantile(0.9999),
+            max: h.max(),
+        },
+        _ => LatencySummary::default(),
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Settings {
+    pub rate_hz: f64,
+    pub duration_s: f64,
+    pub cpus: (usize, usize),
+    pub rt_priority: Option<i32>,
+    pub cpu_dma_latency: Option<i32>,
+    /// What the plant and the controller of the first case were granted.
+    pub granted: Value,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseReport {
+    pub name: String,
+    pub law: String,
+    pub sync: String,
+    pub wait: String,
+    pub transport: String,
+    /// Controller steps (commands sent).
+    pub steps: u64,
+    /// The controller loop's missed ticks (free: against its deadlines).
+    pub overruns: u64,
+    pub plant_steps: u64,
+    pub plant_overruns: u64,
+    pub dropped_samples: u64,
+    pub stale_samples: u64,
+    pub rejected_samples: u64,
+    pub failsafe_entries: u64,
+    pub loop_allocations: [Option<u64>; 2],
+    /// SCHED_FIFO asked for (never for spin while RT throttling is on).
+    pub fifo: bool,
+    pub compute_ns: LatencySummary,
+    pub latency_ns: LatencySummary,
+    pub wake_late_ns: LatencySummary,
+    pub period_ns: LatencySummary,
+    pub plant_wake_late_ns: LatencySummary,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Floor {
+    pub iceoryx2_round_trip_ns: LatencySummary,
+    pub timer_loop_wake_late_ns: LatencySummary,
+}
+
+/// A baseline's latency against the same case on iceoryx2.
+#[derive(Debug, Clone, Serialize)]
+pub struct Ratio {
+    pub baseline: String,
+    pub iceoryx2: String,
+    pub p50: f64,
+    pub p99: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub machine: Machine,
+    pub settings: Settings,
+    pub cases: Vec<CaseReport>,
+    pub floor: Floor,
+    pub ratios: Vec<Ratio>,
+}
+
+fn u(v: &Value) -> u64 {
+    v.as_u64().unwrap_or(0)
+}
+
+impl CaseReport {
+    pub fn new(r: &CaseResult) -> Self {
+        let p = &r.plant["processes"]["plant"];
+        let c = &r.controller["processes"]["controller"];
+        Self {
+            name: r.case.name(),
+            law: r.case.law.clone(),
+            sync: r.case.sync.clone(),
+            wait: r.case.wait.clone(),
+            transport: r.case.transport.clone(),
+            steps: u(&c["steps"]),
+            overruns: u(&c["overruns"]),
+            plant_steps: u(&p["steps"]),
+            plant_overruns: u(&p["overruns"]),
+            dropped_samples: u(&p["dropped_samples"]) + u(&c["dropped_samples"]),
+            stale_samples: u(&p["stale_commands"]) + u(&c["stale_states"]),
+            rejected_samples: u(&p["rejected_samples"]) + u(&c["rejected_samples"]),
+            failsafe_entries: u(&p["failsafe_entries"]),
+            loop_allocations: [
+                p["loop_allocations"].as_u64(),
+                c["loop_allocations"].as_u64(),
+            ],
+            fifo: r.fifo,
+            compute_ns: summary(r.hist.get("compute_ns")),
+            latency_ns: summary(r.hist.get("latency_ns")),
+            wake_late_ns: summary(r.hist.get("wake_late_ns")),
+            period_ns: summary(r.hist.get("period_ns")),
+            plant_wake_late_ns: summary(r.hist.get("plant_wake_late_ns")),
+        }
+    }
+}
+
+/// Baseline / iceoryx2 at p50 and p99 of the State → command latency, case by case.
+pub fn ratios(cases: &[CaseReport]) -> Vec<Ratio> {
+    let mut out = Vec::new();
+    for b in cases.iter().filter(|c| c.transport != "iceoryx2") {
+        let twin = format!("{}/{}/{}/iceoryx2", b.law, b.sync, b.wait);
+        if let Some(i) = cases.iter().find(|c| c.name == twin) {
+            let r = |x: u64, y: u64| {
+                if y == 0 {
+                    f64::NAN
+                } else {
+                    x as f64 / y as f64
+                }
+            };
+            out.push(Ratio {
+                baseline: b.name.clone(),
+                iceoryx2: twin,
+                p50: r(b.latency_ns.p50, i.latency_ns.p50),
+                p99: r(b.latency_ns.p99, i.latency_ns.p99),
+            });
+        }
+    }
+    out
+}
+
+fn row(s: &mut String, label: &str, h: &LatencySummary) {
+    let us = |ns: u64| ns as f64 / 1e3;
+    if h.count == 0 {
+        let _ = writeln!(s, "  {label:<36} {:>9}", "-");
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "  {label:<36} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",
+        us(h.p50),
+        us(h.p90),
+        us(h.p99),
+        us(h.p999),
+        us(h.p9999),
+        us(h.max),
+        h.mean / 1e3,
+        h.count
+    );
+}
+
+/// Which histogram of a case a section of the table shows.
+type Pick = fn(&CaseReport) -> &LatencySummary;
+
+/// The table on stdout.
+pub fn table(r: &BenchReport) -> String {
+    let mut s = String::new();
+    let m = &r.machine;
+    let st = &r.settings;
+    let _ = writeln!(
+        s,
+        "hil bench: {} Hz, {} s per case, plant on CPU {}, controller on CPU {}; {} ({} cores), \
+         kernel {}, RT throttling {}, SCHED_FIFO {}",
+        st.rate_hz,
+        st.duration_s,
+        st.cpus.0,
+        st.cpus.1,
+        m.cpu_model,
+        m.cores,
+        m.kernel,
+        match m.sched_rt_runtime_us {
+            Some(-1) => "off".to_owned(),
+            Some(v) => format!("on ({v} µs/s)"),
+            None => "unknown".to_owned(),
+        },
+        st.rt_priority.map_or("not asked".to_owned(), |p| format!(
+            "{p} (not for spin cases)"
+        ))
+    );
+    let header = format!(
+        "  {:<36} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+        "µs", "p50", "p90", "p99", "p99.9", "p99.99", "max", "mean", "count"
+    );
+    let sections: [(&str, Pick); 4] = [
+        ("State → command latency (plant)", |c| &c.latency_ns),
+        ("controller compute (State read → command written)", |c| {
+            &c.compute_ns
+        }),
+        ("controller wake-up lateness", |c| &c.wake_late_ns),
+        ("controller period", |c| &c.period_ns),
+    ];
+    for (title, pick) in sections {
+        let _ = writeln!(s, "\n{title}");
+        s.push_str(&header);
+        for c in &r.cases {
+            row(&mut s, &c.name, pick(c));
+        }
+        match title {
+            t if t.starts_with("State") => row(
+                &mut s,
+                "floor: raw iceoryx2 round trip",
+                &r.floor.iceoryx2_round_trip_ns,
+            ),
+            t if t.contains("lateness") => row(
+                &mut s,
+                "floor: bare timer loop (sleep)",
+                &r.floor.timer_loop_wake_late_ns,
+            ),
+            _ => {}
+        }
+    }
+    let _ = writeln!(s, "\ncounts");
+    let _ = writeln!(
+        s,
+        "  {:<36} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
+        "",
+        "steps",
+        "overruns",
+        "plant ov",
+        "dropped",
+        "stale",
+        "rejected",
+        "failsafe",
+        "allocations"
+    );
+    for c in &r.cases {
+        let a = |v: Option<u64>| v.map_or("-".to_owned(), |n| n.to_string());
+        let _ = writeln!(
+            s,
+            "  {:<36} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
+            c.name,
+            c.steps,
+            c.overruns,
+            c.plant_overruns,
+            c.dropped_samples,
+            c.stale_samples,
+            c.rejected_samples,
+            c.failsafe_entries,
+            format!(
+                "{} / {}",
+                a(c.loop_allocations[0]),
+                a(c.loop_allocations[1])
+            )
+        );
+    }
+    if !r.ratios.is_empty() {
+        let _ = writeln!(s, "\nbaseline / iceoryx2, State → command latency");
+        for x in &r.ratios {
+            let _ = writeln!(
+                s,
+                "  {:<36} p50 {:>6.1}×   p99 {:>6.1}×",
+                x.baseline, x.p50, x.p99
+            );
+        }
+    }
+    let rt = r.floor.iceoryx2_round_trip_ns;
+    if rt.count > 0 {
+        let _ = writeln!(
+            s,
+            "\nours / raw iceoryx2 round trip, State → command latency"
+        );
+        for c in r.cases.iter().filter(|c| c.transport == "iceoryx2") {
+            let _ = writeln!(
+                s,
+                "  {:<36} p50 {:>6.2}×   p99 {:>6.2}×",
+                c.name,
+                c.latency_ns.p50 as f64 / rt.p50.max(1) as f64,
+                c.latency_ns.p99 as f64 / rt.p99.max(1) as f64
+            );
+        }
+    }
+    s
+}

@@ -1,0 +1,148 @@
+//! `hil bench`.
+
+use std::path::PathBuf;
+
+use anyhow::anyhow;
+use clap::Args;
+use hil_bench::case::matrix;
+use hil_bench::runner::RunOptions;
+use hil_bench::{BenchOptions, report};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::{Failure, input, runtime};
+
+const LAWS: [&str; 3] = ["lqr", "dlqr", "fl"];
+const SYNCS: [&str; 2] = ["free", "triggered"];
+const WAITS: [&str; 3] = ["sleep", "hybrid", "spin"];
+const BASELINES: [&str; 2] = ["udp", "uds"];
+
+/// Measure the latency and jitter of every controller step: plant and controller pinned to two
+/// cores as two processes, for each law × sync × wait, beside the same loops over UDP and Unix
+/// sockets and the floor (raw iceoryx2 round trip, bare timer loop).
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:\n  \
+    hil bench --quick\n  \
+    hil bench --json bench.json --hgrm hgrm/ --plot bench.png\n  \
+    hil bench --laws lqr --syncs triggered --waits spin --duration 30 --rt-priority 80")]
+pub struct BenchArgs {
+    /// Laws to measure (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = LAWS.map(String::from), value_parser = one_of(&LAWS))]
+    pub laws: Vec<String>,
+    /// Sync modes to measure.
+    #[arg(long, value_delimiter = ',', default_values_t = SYNCS.map(String::from), value_parser = one_of(&SYNCS))]
+    pub syncs: Vec<String>,
+    /// Wait strategies to measure.
+    #[arg(long, value_delimiter = ',', default_values_t = WAITS.map(String::from), value_parser = one_of(&WAITS))]
+    pub waits: Vec<String>,
+    /// Socket baselines of the first law (`none` for none).
+    #[arg(long, value_delimiter = ',', default_values_t = BASELINES.map(String::from), value_parser = one_of(&["udp", "uds", "none"]))]
+    pub baselines: Vec<String>,
+    /// Loop rate of both processes (Hz).
+    #[arg(long, default_value_t = 1000.0, value_name = "HZ", value_parser = rate)]
+    pub rate: f64,
+    /// Seconds per case.
+    #[arg(long, default_value_t = 10.0, value_name = "S", value_parser = super::process_args::seconds)]
+    pub duration: f64,
+    /// A short pass: 2 s per case.
+    #[arg(long)]
+    pub quick: bool,
+    /// `PLANT,CONTROLLER` CPUs.
+    #[arg(long, default_value = "0,1", value_name = "P,C", value_parser = super::run::cpus)]
+    pub cpus: (usize, usize),
+    /// SCHED_FIFO at this priority (not for spinning cases while RT throttling is on).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: Option<i32>,
+    /// Hold /dev/cpu_dma_latency open with this value (µs) in both processes.
+    #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..))]
+    pub cpu_dma_latency: Option<i32>,
+    /// Write every histogram's percentiles and the machine description here.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Write one HdrHistogram percentile-distribution file (.hgrm, µs) per histogram here.
+    #[arg(long, value_name = "DIR")]
+    pub hgrm: Option<PathBuf>,
+    /// Draw latency against percentile, one line per case.
+    #[arg(long, value_name = "FILE.png")]
+    pub plot: Option<PathBuf>,
+    /// The iceoryx2 domain of the benchmark.
+    #[arg(long, default_value = "hil_bench_", value_name = "PREFIX")]
+    pub iox2_prefix: String,
+    /// UDP ports used from here (two per case).
+    #[arg(long, default_value_t = 47900, value_name = "PORT")]
+    pub udp_port: u16,
+}
+
+fn one_of(allowed: &'static [&'static str]) -> impl Fn(&str) -> Result<String, String> + Clone {
+    move |s: &str| {
+        if allowed.contains(&s) {
+            Ok(s.to_owned())
+        } else {
+            Err(format!("`{s}` is not one of {}", allowed.join(", ")))
+        }
+    }
+}
+
+fn rate(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a rate in Hz"))?;
+    if v.is_finite() && v > 0.0 && v <= 100_000.0 {
+        Ok(v)
+    } else {
+        Err(format!("`{s}` must be a rate in (0, 100000] Hz"))
+    }
+}
+
+pub fn run(args: BenchArgs) -> Result<(), Failure> {
+    hil_common::ipc::IpcOptions::with_prefix(&args.iox2_prefix)
+        .config()
+        .map_err(input)?;
+    let duration = if args.quick { 2.0 } else { args.duration };
+    let baselines: Vec<String> = args
+        .baselines
+        .iter()
+        .filter(|b| *b != "none")
+        .cloned()
+        .collect();
+    let cases = matrix(&args.laws, &args.syncs, &args.waits, &baselines);
+    let exe = std::env::current_exe().map_err(runtime)?;
+    let opts = BenchOptions {
+        run: RunOptions {
+            exe,
+            rate_hz: args.rate,
+            duration_s: duration,
+            cpus: args.cpus,
+            rt_priority: args.rt_priority,
+            cpu_dma_latency: args.cpu_dma_latency,
+            prefix: args.iox2_prefix.clone(),
+            udp_base_port: args.udp_port,
+        },
+        floor_round_trips: if args.quick { 20_000 } else { 200_000 },
+        cases,
+    };
+    let bar = ProgressBar::new((opts.cases.len() + 2) as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} cases, {elapsed} (eta {eta}): {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let bench = hil_bench::run(&opts, &mut |done, _, what| {
+        bar.set_position(done as u64);
+        bar.set_message(what.to_owned());
+    })
+    .map_err(runtime)?;
+    bar.finish_and_clear();
+    print!("{}", report::table(&bench.report));
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&bench.report).map_err(runtime)?;
+        std::fs::write(path, text)
+            .map_err(|e| runtime(anyhow!("cannot write {}: {e}", path.display())))?;
+    }
+    if let Some(dir) = &args.hgrm {
+        let n = bench.write_hgrm(dir).map_err(runtime)?;
+        eprintln!("wrote {n} .hgrm files into {}", dir.display());
+    }
+    if let Some(png) = &args.plot {
+        bench.plot(png).map_err(runtime)?;
+    }
+    Ok(())
+}

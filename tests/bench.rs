@@ -1,0 +1,121 @@
+//! `hil bench` end to end on a tiny matrix: the report has the documented shape, every
+//! histogram has its .hgrm file, the plot is drawn. No figure is asserted (speed belongs in the
+//! benchmark's output, not in tests).
+
+use std::process::Command;
+
+#[test]
+fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
+    let dir = tempfile::tempdir().unwrap();
+    let (json, hgrm, png) = (
+        dir.path().join("b.json"),
+        dir.path().join("hgrm"),
+        dir.path().join("b.png"),
+    );
+    let prefix = format!("hilb{}_", std::process::id());
+    let o = Command::new(env!("CARGO_BIN_EXE_hil"))
+        .args([
+            "bench",
+            "--laws",
+            "lqr",
+            "--syncs",
+            "triggered",
+            "--waits",
+            "hybrid",
+            "--baselines",
+            "udp,uds",
+        ])
+        .args([
+            "--duration",
+            "1",
+            "--iox2-prefix",
+            &prefix,
+            "--udp-port",
+            "48600",
+        ])
+        .args([
+            "--json",
+            json.to_str().unwrap(),
+            "--hgrm",
+            hgrm.to_str().unwrap(),
+            "--plot",
+            png.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for needle in [
+        "State → command latency",
+        "lqr/triggered/hybrid/iceoryx2",
+        "lqr/triggered/hybrid/udp",
+        "floor: raw iceoryx2 round trip",
+        "baseline / iceoryx2",
+    ] {
+        assert!(out.contains(needle), "the table lacks {needle}:\n{out}");
+    }
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert!(v["machine"]["cpu_model"].is_string() && v["machine"]["cores"].as_u64().unwrap() >= 1);
+    let cases = v["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 3);
+    let transports: Vec<&str> = cases
+        .iter()
+        .map(|c| c["transport"].as_str().unwrap())
+        .collect();
+    assert_eq!(transports, ["iceoryx2", "udp", "uds"]);
+    for c in cases {
+        for key in [
+            "name",
+            "law",
+            "sync",
+            "wait",
+            "transport",
+            "steps",
+            "overruns",
+        ] {
+            assert!(c.get(key).is_some(), "case lacks {key}");
+        }
+        for h in ["compute_ns", "latency_ns", "wake_late_ns", "period_ns"] {
+            for k in ["count", "mean", "p50", "p90", "p99", "p999", "p9999", "max"] {
+                assert!(c[h].get(k).is_some(), "{h} lacks {k}");
+            }
+            assert!(
+                c[h]["count"].as_u64().unwrap() > 500,
+                "{}: {h} {}",
+                c["name"],
+                c[h]
+            );
+        }
+        assert_eq!(
+            c["loop_allocations"],
+            serde_json::json!([0, 0]),
+            "{}",
+            c["name"]
+        );
+    }
+    assert!(
+        v["floor"]["iceoryx2_round_trip_ns"]["count"]
+            .as_u64()
+            .unwrap()
+            > 1000
+    );
+    assert!(
+        v["floor"]["timer_loop_wake_late_ns"]["count"]
+            .as_u64()
+            .unwrap()
+            > 500
+    );
+    assert_eq!(v["ratios"].as_array().unwrap().len(), 2);
+    let files = std::fs::read_dir(&hgrm).unwrap().count();
+    // Per case: the controller's compute, wake-up lateness, period and step time, and the
+    // plant's latency, wake-up lateness, period and step time; then the two floors.
+    assert_eq!(files, 3 * 8 + 2, "one .hgrm per histogram");
+    let text = std::fs::read_to_string(hgrm.join("floor--iceoryx2_round_trip_ns.hgrm")).unwrap();
+    assert!(text.starts_with("       Value     Percentile TotalCount 1/(1-Percentile)"));
+    assert!(text.contains("Total count"));
+    assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+}
