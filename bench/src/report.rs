@@ -12,19 +12,7 @@ use crate::runner::CaseResult;
 
 /// The percentiles of a histogram in ns, the shape of every `*_ns` in the JSON.
 pub fn summary(h: Option<&Histogram<u64>>) -> LatencySummary {
-    match h {
-        Some(h) if !h.is_empty() => LatencySummary {
-            count: h.len(),
-            mean: h.mean(),
-            p50: h.value_at_quantile(0.50),
-            p90: h.value_at_quantile(0.90),
-            p99: h.value_at_quantile(0.99),
-            p999: h.value_at_quantile(0.999),
-            p9999: h.value_at_quantile(0.9999),
-            max: h.max(),
-        },
-        _ => LatencySummary::default(),
-    }
+    h.map(LatencySummary::of).unwrap_or_default()
 }
 
 #[derive(Debug, Clone, Serialize)]

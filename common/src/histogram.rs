@@ -56,6 +56,26 @@ pub struct LatencySummary {
     pub max: u64,
 }
 
+impl LatencySummary {
+    /// The summary of any nanosecond histogram (for example one read back from a process).
+    pub fn of(h: &Histogram<u64>) -> Self {
+        if h.is_empty() {
+            // HdrHistogram's max/mean of an empty histogram are not meaningful: report zeros.
+            return Self::default();
+        }
+        Self {
+            count: h.len(),
+            mean: h.mean(),
+            p50: h.value_at_quantile(0.50),
+            p90: h.value_at_quantile(0.90),
+            p99: h.value_at_quantile(0.99),
+            p999: h.value_at_quantile(0.999),
+            p9999: h.value_at_quantile(0.9999),
+            max: h.max(),
+        }
+    }
+}
+
 impl LatencyHistogram {
     /// An empty histogram for 1 ns .. 60 s at 3 significant digits (about 220 KB).
     pub fn new() -> Self {
@@ -87,21 +107,7 @@ impl LatencyHistogram {
 
     /// Count, mean, percentiles and max, in ns; all zeros for an empty histogram.
     pub fn summary(&self) -> LatencySummary {
-        let h = &self.inner;
-        if h.is_empty() {
-            // HdrHistogram's max/mean of an empty histogram are not meaningful: report zeros.
-            return LatencySummary::default();
-        }
-        LatencySummary {
-            count: h.len(),
-            mean: h.mean(),
-            p50: h.value_at_quantile(0.50),
-            p90: h.value_at_quantile(0.90),
-            p99: h.value_at_quantile(0.99),
-            p999: h.value_at_quantile(0.999),
-            p9999: h.value_at_quantile(0.9999),
-            max: h.max(),
-        }
+        LatencySummary::of(&self.inner)
     }
 
     /// Forgets every recorded value (keeps the memory).

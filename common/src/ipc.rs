@@ -421,6 +421,28 @@ impl Drop for DomainGuard {
     }
 }
 
+/// Joins the domain of `ipc` as the node `hil-<role>-<run_id>`, after removing the resources of
+/// the domain's dead nodes. Keep the guard for as long as the node and drop it after: then the
+/// last process out removes the domain's file.
+pub fn join_domain(
+    role: &str,
+    run_id: &str,
+    ipc: &IpcOptions,
+) -> Result<(DomainGuard, Node<ipc::Service>), IpcError> {
+    let config = ipc.config()?;
+    let cleaned = remove_stale_resources(&config)?;
+    if cleaned.dead_nodes > 0 {
+        tracing::info!(
+            "{role}: removed the stale resources of {} dead iceoryx2 node(s) ({} failed)",
+            cleaned.removed,
+            cleaned.failed
+        );
+    }
+    let guard = DomainGuard::new(&config);
+    let node = open_node(&format!("hil-{role}-{run_id}"), &config)?;
+    Ok((guard, node))
+}
+
 /// How long a leaving process waits for its peer to leave too, so that the last one out removes
 /// the domain's management segment.
 const LEAVE_GRACE: Duration = Duration::from_millis(300);

@@ -18,7 +18,7 @@ use hil_common::alloc_count;
 use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, spawn_logger};
 use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{DomainGuard, IpcError, IpcOptions, open_node, remove_stale_resources};
+use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
@@ -166,20 +166,9 @@ pub fn run(
 ) -> Result<ControllerReport, ControllerNodeError> {
     match &opts.transport {
         Transport::Iceoryx2 => {
-            let config = opts.ipc.config()?;
-            let cleaned = remove_stale_resources(&config)?;
-            if cleaned.dead_nodes > 0 {
-                tracing::info!(
-                    "controller: removed the stale resources of {} dead iceoryx2 node(s) ({} \
-                     failed)",
-                    cleaned.removed,
-                    cleaned.failed
-                );
-            }
-            // Dropped last: once the node is gone, the last process out removes the domain's
-            // file.
-            let _domain = DomainGuard::new(&config);
-            let node = open_node(&format!("hil-controller-{}", opts.topics.run_id), &config)?;
+            // `_domain` outlives the node (moved into the link, dropped in `run_on`).
+            let (_domain, node) =
+                join_domain("controller", &opts.topics.run_id.to_string(), &opts.ipc)?;
             let t = &opts.topics;
             let link = IpcLink::open(
                 node,

@@ -20,7 +20,7 @@ use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, spawn_logger};
 use hil_common::flight_stats::FlightStats;
 use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{DomainGuard, IpcError, IpcOptions, open_node, remove_stale_resources};
+use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 use hil_common::log_writer::{RowSink, spawn_writer};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
@@ -224,19 +224,8 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
 pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, PlantNodeError> {
     match &opts.transport {
         Transport::Iceoryx2 => {
-            let config = opts.ipc.config()?;
-            let cleaned = remove_stale_resources(&config)?;
-            if cleaned.dead_nodes > 0 {
-                tracing::info!(
-                    "plant: removed the stale resources of {} dead iceoryx2 node(s) ({} failed)",
-                    cleaned.removed,
-                    cleaned.failed
-                );
-            }
-            // Dropped last: once the node is gone, the last process out removes the domain's
-            // file.
-            let _domain = DomainGuard::new(&config);
-            let node = open_node(&format!("hil-plant-{}", opts.topics.run_id), &config)?;
+            // `_domain` outlives the node (moved into the link, dropped in `run_on`).
+            let (_domain, node) = join_domain("plant", &opts.topics.run_id.to_string(), &opts.ipc)?;
             let t = &opts.topics;
             let link = IpcLink::open(
                 node,
