@@ -23,6 +23,9 @@ pub mod flags {
     pub const LOCKSTEP: u32 = 1 << 3;
     /// The flight left every physical range and was stopped.
     pub const DIVERGED: u32 = 1 << 4;
+    /// The State is not a valid measurement (the bridge heard nothing from its vehicle for its
+    /// state timeout): the values are the last known ones, and must not be controlled on.
+    pub const INVALID: u32 = 1 << 5;
     /// RotorCommand: a rotor speed was clamped to its limits.
     pub const SATURATED: u32 = 1 << 8;
     /// RotorCommand: computed from a State older than the controller's timeout.

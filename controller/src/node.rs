@@ -101,6 +101,15 @@ impl Counters {
     /// Refuses bad States; follows the plant's session and counts sequence gaps.
     #[inline]
     fn admit(&mut self, s: &StateMsg, events: &mut EventSink) -> bool {
+        if s.flags & flags::INVALID != 0 {
+            // A bridge saying its vehicle went silent: not a state to control on.
+            self.stale += 1;
+            events.emit(LoopEvent::Stale {
+                what: "State (marked invalid)",
+                total: self.stale,
+            });
+            return false;
+        }
         if let Err(why) = s.check() {
             self.rejected += 1;
             events.emit(LoopEvent::Rejected {

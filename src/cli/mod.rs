@@ -1,6 +1,7 @@
 //! Subcommands, and how a failure becomes a message and an exit code.
 
 mod bench;
+mod bridge;
 mod controller;
 mod flight_args;
 mod gains;
@@ -28,6 +29,8 @@ enum Command {
     Sim(sim::SimArgs),
     Run(run::RunCmdArgs),
     Bench(bench::BenchArgs),
+    Bridge(bridge::BridgeArgs),
+    Vehicle(bridge::VehicleArgs),
     Plant(plant::PlantArgs),
     Controller(controller::ControllerArgs),
     Gains(gains::GainsArgs),
@@ -39,6 +42,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Sim(args) => sim::run(args),
         Command::Run(args) => run::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Bridge(args) => bridge::run_bridge(args),
+        Command::Vehicle(args) => bridge::run_vehicle(args),
         Command::Plant(args) => plant::run(args),
         Command::Controller(args) => controller::run(args),
         Command::Gains(args) => gains::run(args),

@@ -1,0 +1,17 @@
+//! The bridge: real hardware, or an external simulator, in place of the plant.
+//!
+//! * [`observation`]: what crosses the bridge in the model's own terms.
+//! * [`frames`]: the model's z-up frames against MAVLink's NED/FRD, and the flat-earth origin.
+//! * [`mavlink_codec`], [`ardupilot_json`]: the two protocols, each with its bridge side and its
+//!   vehicle side; [`codec`] puts them behind one face.
+//! * [`wire`]: the links: UDP to a peer, UDP listening for one, a serial port.
+//! * [`node`]: the bridge process; [`vehicle`]: our plant behind a wire.
+
+pub mod ardupilot_json;
+pub mod codec;
+pub mod frames;
+pub mod mavlink_codec;
+pub mod node;
+pub mod observation;
+pub mod vehicle;
+pub mod wire;

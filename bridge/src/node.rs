@@ -1,0 +1,501 @@
+//! The bridge process: it takes the plant's place on the iceoryx2 topics, so `hil controller`
+//! cannot tell the difference, and speaks MAVLink HIL or ArduPilot's SITL JSON to a real vehicle
+//! or an external simulator over UDP or a serial port.
+//!
+//! * `free`: each vehicle state is published as it arrives, stamped with the peer's time; the
+//!   newest command goes out at the control rate.
+//! * `lockstep`: one state in, one command out; the peer's time stamps drive simulated time, as
+//!   PX4's lockstep does.
+//!
+//! Safety: the bridge starts disarmed (motors off until the controller's first command). No
+//! fresh command for `cmd_timeout` → motors off, and disarmed until fresh commands have flowed
+//! again for [`REARM_COMMANDS`] in a row. No vehicle state for `state_timeout` → a State marked
+//! [`flags::INVALID`] is published and the motors go off. Every malformed, foreign or stale frame
+//! is dropped and counted, never forwarded.
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use hil_common::alloc_count;
+use hil_common::clock::monotonic_ns;
+use hil_common::histogram::LatencyHistogram;
+use hil_common::ipc::{IpcError, IpcOptions, join_domain};
+use hil_common::link::{IpcLink, Link, LinkError};
+use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
+use hil_common::pacer::WaitStrategy;
+use hil_common::shutdown::Shutdown;
+use hil_common::sync::SyncMode;
+use hil_common::topics::Topics;
+use hil_common::waiting::{Waited, wait_for};
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::codec::{BridgeCodec, Protocol};
+use crate::frames::Origin;
+use crate::observation::{Actuation, DropCounts, Observation};
+use crate::wire::{self, Wire, WireError};
+
+/// Consecutive fresh commands that re-arm the bridge after a command failsafe.
+pub const REARM_COMMANDS: u32 = 3;
+/// Largest datagram or serial chunk read at once.
+const READ_BUF: usize = 4096;
+
+#[derive(Debug, Clone)]
+pub struct BridgeOptions {
+    pub topics: Topics,
+    pub ipc: IpcOptions,
+    /// `udp://HOST:PORT`, `udp-listen://HOST:PORT` or `serial:///dev/ttyX?baud=N`.
+    pub link: String,
+    pub bind: Option<SocketAddr>,
+    pub protocol: Protocol,
+    pub sync: SyncMode,
+    pub wait: WaitStrategy,
+    pub control_rate_hz: f64,
+    pub omega_max: f64,
+    pub cmd_timeout: Duration,
+    pub state_timeout: Duration,
+    pub peer_sysid: Option<u8>,
+    pub origin: Origin,
+    /// Stop once a state at or past this simulated time has been answered.
+    pub duration_s: Option<f64>,
+    /// How long to wait for the controller to appear.
+    pub peer_timeout: Duration,
+}
+
+#[derive(Debug, Error)]
+pub enum BridgeError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    #[error(transparent)]
+    Wire(#[from] WireError),
+}
+
+/// What the bridge reports at the end (`hil bridge --json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct BridgeReport {
+    pub pid: u32,
+    pub protocol: &'static str,
+    pub link: String,
+    pub sync: String,
+    /// Vehicle states accepted and published as State.
+    pub states: u64,
+    /// Commands sent to the vehicle (armed or not).
+    pub actuations: u64,
+    pub commands: u64,
+    /// Frames or lines dropped by the decoder, by reason.
+    pub drops: DropCounts,
+    /// Datagrams from another address than the peer's.
+    pub foreign_datagrams: u64,
+    pub rejected_commands: u64,
+    pub stale_commands: u64,
+    /// Command failsafes (motors off, disarmed) and re-arms.
+    pub failsafe_entries: u64,
+    pub rearms: u64,
+    /// Times the vehicle went silent for `state_timeout` (State published invalid).
+    pub state_timeouts: u64,
+    /// Vehicle state received → the command answering it sent (lockstep), ns.
+    pub latency_ns: hil_common::histogram::LatencySummary,
+    pub loop_allocations: Option<u64>,
+    pub ended: String,
+}
+
+/// Motor state of the bridge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Arming {
+    /// No command yet, or a failsafe: motors off; `fresh` counts commands toward re-arming.
+    Disarmed {
+        fresh: u32,
+        ever_armed: bool,
+    },
+    Armed,
+}
+
+struct Bridge<'a, L: Link<StateMsg, RotorCommand>> {
+    opts: &'a BridgeOptions,
+    shutdown: &'a Shutdown,
+    link: L,
+    wire: Box<dyn Wire>,
+    codec: BridgeCodec,
+    out: Vec<u8>,
+    session: u64,
+    seq: u64,
+    last_obs: Option<Observation>,
+    last_obs_ns: u64,
+    state_lost: bool,
+    arming: Arming,
+    last_cmd: Option<RotorCommand>,
+    last_fresh_cmd_ns: u64,
+    last_cmd_seq: Option<(u64, u64)>,
+    sent_omega: [f64; 4],
+    latency: LatencyHistogram,
+    oversized: u64,
+    r: BridgeReport,
+}
+
+/// Runs the bridge until a signal, its duration, or a failure of a link.
+pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, BridgeError> {
+    let wire = wire::open(&opts.link, opts.bind)?;
+    tracing::info!("bridge: {} over {}", opts.protocol.name(), wire.describe());
+    let (_domain, node) = join_domain("bridge", &opts.topics.run_id.to_string(), &opts.ipc)?;
+    let t = &opts.topics;
+    let link: IpcLink<StateMsg, RotorCommand> = IpcLink::open(
+        node,
+        (&t.state(), &t.state_event()),
+        (&t.rotor_cmd(), &t.rotor_cmd_event()),
+    )?;
+    let mut b = Bridge {
+        opts,
+        shutdown,
+        link,
+        codec: BridgeCodec::new(
+            opts.protocol,
+            opts.peer_sysid,
+            opts.origin,
+            opts.control_rate_hz,
+        ),
+        out: Vec::with_capacity(READ_BUF),
+        session: new_session(),
+        seq: 0,
+        last_obs: None,
+        last_obs_ns: monotonic_ns(),
+        state_lost: false,
+        arming: Arming::Disarmed {
+            fresh: 0,
+            ever_armed: false,
+        },
+        last_cmd: None,
+        last_fresh_cmd_ns: 0,
+        last_cmd_seq: None,
+        sent_omega: [0.0; 4],
+        latency: LatencyHistogram::new(),
+        oversized: 0,
+        r: BridgeReport {
+            pid: std::process::id(),
+            protocol: opts.protocol.name(),
+            link: wire.describe(),
+            sync: opts.sync.to_string(),
+            states: 0,
+            actuations: 0,
+            commands: 0,
+            drops: DropCounts::default(),
+            foreign_datagrams: 0,
+            rejected_commands: 0,
+            stale_commands: 0,
+            failsafe_entries: 0,
+            rearms: 0,
+            state_timeouts: 0,
+            latency_ns: Default::default(),
+            loop_allocations: None,
+            ended: String::new(),
+        },
+        wire,
+    };
+    let ended = b.main_loop()?;
+    b.r.ended = ended.into();
+    b.r.drops = b.codec.drops();
+    b.r.drops.too_long += b.oversized;
+    b.r.foreign_datagrams = b.wire.foreign();
+    b.r.latency_ns = b.latency.summary();
+    Ok(b.r)
+}
+
+impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
+    fn armed(&self) -> bool {
+        self.arming == Arming::Armed
+    }
+
+    /// Takes a command from the controller into account: freshness, arming.
+    #[inline]
+    fn take_command(&mut self, c: &RotorCommand, now: u64) -> bool {
+        if c.check().is_err() {
+            self.r.rejected_commands += 1;
+            return false;
+        }
+        if c.state_session != self.session {
+            self.r.stale_commands += 1;
+            return false;
+        }
+        if let Some((session, seq)) = self.last_cmd_seq
+            && session == c.session
+            && c.seq <= seq
+        {
+            self.r.stale_commands += 1;
+            return false;
+        }
+        self.last_cmd_seq = Some((c.session, c.seq));
+        self.r.commands += 1;
+        self.last_cmd = Some(*c);
+        self.last_fresh_cmd_ns = now;
+        self.arming = match self.arming {
+            Arming::Armed => Arming::Armed,
+            // The controller's first command arms at once.
+            Arming::Disarmed {
+                ever_armed: false, ..
+            } => Arming::Armed,
+            Arming::Disarmed {
+                fresh,
+                ever_armed: true,
+            } => {
+                if fresh + 1 >= REARM_COMMANDS {
+                    self.r.rearms += 1;
+                    tracing::warn!("bridge: re-armed after {REARM_COMMANDS} fresh commands");
+                    Arming::Armed
+                } else {
+                    Arming::Disarmed {
+                        fresh: fresh + 1,
+                        ever_armed: true,
+                    }
+                }
+            }
+        };
+        true
+    }
+
+    /// Command silence: motors off and disarmed until commands flow again.
+    #[inline]
+    fn check_command_silence(&mut self, now: u64) {
+        if self.armed()
+            && now.saturating_sub(self.last_fresh_cmd_ns) > self.opts.cmd_timeout.as_nanos() as u64
+        {
+            self.arming = Arming::Disarmed {
+                fresh: 0,
+                ever_armed: true,
+            };
+            self.r.failsafe_entries += 1;
+            tracing::warn!(
+                "bridge: FAILSAFE: no fresh RotorCommand for {:?}; motors off, disarmed",
+                self.opts.cmd_timeout
+            );
+        }
+    }
+
+    /// Sends the command answering `time_usec`: the controller's if armed, motors off if not.
+    #[inline]
+    fn actuate(&mut self, time_usec: u64) -> Result<(), BridgeError> {
+        let omega = match (self.armed(), self.last_cmd) {
+            (true, Some(c)) => c.omega.map(|w| w.clamp(0.0, self.opts.omega_max)),
+            _ => [0.0; 4],
+        };
+        let a = Actuation {
+            time_usec,
+            omega,
+            omega_max: self.opts.omega_max,
+            armed: self.armed(),
+            lockstep: self.opts.sync == SyncMode::Lockstep,
+        };
+        self.codec.actuation(&a, &mut self.out);
+        self.wire.send(&self.out)?;
+        self.sent_omega = omega;
+        self.r.actuations += 1;
+        Ok(())
+    }
+
+    /// Publishes the State of `obs` (or the last one, marked invalid).
+    #[inline]
+    fn publish(&mut self, obs: &Observation, extra: u32) -> Result<u64, BridgeError> {
+        // The peer's clock is the simulated time (as in PX4's lockstep): the controller's
+        // reference starts at the peer's t = 0.
+        let sim_time = obs.time_usec as f64 / 1e6;
+        let mut f = extra | flags::REQUEST;
+        if self.opts.sync == SyncMode::Lockstep {
+            f |= flags::LOCKSTEP;
+        }
+        if self.opts.duration_s.is_some_and(|d| sim_time >= d) {
+            f |= flags::END_OF_RUN;
+        }
+        let seq = self.seq;
+        self.link.send(StateMsg {
+            seq,
+            session: self.session,
+            step: seq,
+            sim_time,
+            publish_ns: monotonic_ns(),
+            flags: f,
+            _reserved: 0,
+            x: obs.state,
+            omega: self.sent_omega,
+        })?;
+        if self.opts.wait != WaitStrategy::Spin {
+            self.link.wake_peer()?;
+        }
+        self.seq += 1;
+        Ok(seq)
+    }
+
+    fn done(&self, obs: &Observation) -> bool {
+        self.opts
+            .duration_s
+            .is_some_and(|d| obs.time_usec as f64 / 1e6 >= d)
+    }
+
+    /// Reads the wire for up to `timeout`; the newest accepted observation, if any.
+    #[inline]
+    fn read_wire(
+        &mut self,
+        timeout: Duration,
+        buf: &mut [u8],
+    ) -> Result<Option<Observation>, BridgeError> {
+        let mut newest = None;
+        match self.wire.recv(buf, timeout) {
+            Ok(Some(n)) => self.codec.feed(&buf[..n], &mut |o| newest = Some(o)),
+            Ok(None) => {}
+            // An oversized datagram is dropped whole, counted, and the bridge goes on.
+            Err(WireError::Truncated { .. }) => self.oversized += 1,
+            Err(e) => return Err(e.into()),
+        }
+        Ok(newest)
+    }
+
+    fn wait_for_controller(&mut self) -> bool {
+        let start = monotonic_ns();
+        let mut told = false;
+        while !self.link.peer_present() {
+            if self.shutdown.requested()
+                || monotonic_ns() - start > self.opts.peer_timeout.as_nanos() as u64
+            {
+                return false;
+            }
+            if !told {
+                tracing::info!(
+                    "bridge: waiting for the controller on `{}` (motors off meanwhile)",
+                    self.opts.topics.rotor_cmd()
+                );
+                told = true;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        true
+    }
+
+    fn main_loop(&mut self) -> Result<&'static str, BridgeError> {
+        let mut buf = [0u8; READ_BUF];
+        if !self.wait_for_controller() {
+            return Ok(if self.shutdown.requested() {
+                "signal"
+            } else {
+                "no-controller"
+            });
+        }
+        // ArduPilot's physics waits for a first (idle) servo packet; it is sent again until the
+        // first state comes, in case the physics started after us.
+        let mut next_start = monotonic_ns();
+        let period = (1e9 / self.opts.control_rate_hz).round() as u64;
+        let mut next_send = monotonic_ns() + period;
+        let mut next_heartbeat = monotonic_ns();
+        let lockstep = self.opts.sync == SyncMode::Lockstep;
+        let state_timeout = self.opts.state_timeout.as_nanos() as u64;
+        let cmd_timeout = self.opts.cmd_timeout.as_nanos() as u64;
+        alloc_count::arm();
+        let ended = loop {
+            if self.shutdown.requested() {
+                break "signal";
+            }
+            let now = monotonic_ns();
+            if self.last_obs.is_none() && now >= next_start {
+                self.codec.start(&mut self.out);
+                if !self.out.is_empty() {
+                    self.wire.send(&self.out)?;
+                }
+                next_start = now + 50_000_000;
+            }
+            if now >= next_heartbeat {
+                self.codec.heartbeat(self.armed(), &mut self.out);
+                if !self.out.is_empty() {
+                    self.wire.send(&self.out)?;
+                }
+                next_heartbeat = now + 1_000_000_000;
+            }
+            // Free: sleep on the wire until the next send; lockstep: until the next state.
+            let wait_ns = if lockstep {
+                1_000_000
+            } else {
+                next_send.saturating_sub(now)
+            };
+            let obs = self.read_wire(Duration::from_nanos(wait_ns), &mut buf)?;
+            let now = monotonic_ns();
+            if let Some(obs) = obs {
+                if self.state_lost {
+                    tracing::warn!("bridge: vehicle states again");
+                    self.state_lost = false;
+                }
+                self.last_obs = Some(obs);
+                self.last_obs_ns = now;
+                self.r.states += 1;
+                let seq = self.publish(&obs, 0)?;
+                if lockstep {
+                    // One state in, one command out.
+                    let (session, link) = (self.session, &self.link);
+                    let got = wait_for(link, self.opts.wait, cmd_timeout, self.shutdown, |c| {
+                        c.state_session == session && c.state_seq == seq
+                    })?;
+                    let now = monotonic_ns();
+                    match got {
+                        Waited::Got(c) => {
+                            self.take_command(&c, now);
+                        }
+                        Waited::TimedOut => {}
+                        Waited::Interrupted => break "signal",
+                    }
+                    self.check_command_silence(now);
+                    self.actuate(obs.time_usec)?;
+                    self.latency
+                        .record(monotonic_ns() - now.min(self.last_obs_ns));
+                }
+                if self.done(&obs) {
+                    break "duration";
+                }
+            } else if self.last_obs.is_some()
+                && !self.state_lost
+                && now.saturating_sub(self.last_obs_ns) > state_timeout
+            {
+                self.state_lost = true;
+                self.r.state_timeouts += 1;
+                tracing::warn!(
+                    "bridge: no vehicle state for {:?}: State published invalid, motors off",
+                    self.opts.state_timeout
+                );
+                if let Some(last) = self.last_obs {
+                    self.publish(&last, flags::INVALID)?;
+                }
+                if self.armed() {
+                    self.arming = Arming::Disarmed {
+                        fresh: 0,
+                        ever_armed: true,
+                    };
+                    self.r.failsafe_entries += 1;
+                }
+                let t = self.last_obs.map_or(0, |o| o.time_usec);
+                self.actuate(t)?;
+            }
+            if !lockstep {
+                while let Some(c) = self.link.receive()? {
+                    self.take_command(&c, monotonic_ns());
+                }
+                let now = monotonic_ns();
+                self.check_command_silence(now);
+                if now >= next_send {
+                    // Keep the deadlines absolute; skip the ones missed rather than bursting.
+                    next_send += period * (1 + (now - next_send) / period);
+                    if !self.state_lost {
+                        let t = self.last_obs.map_or(0, |o| o.time_usec);
+                        self.actuate(t)?;
+                    }
+                }
+            }
+        };
+        self.r.loop_allocations = Some(alloc_count::disarm()).filter(|_| alloc_count::installed());
+        // Motors off on the way out, and tell the controller the run is over.
+        self.arming = Arming::Disarmed {
+            fresh: 0,
+            ever_armed: true,
+        };
+        let t = self.last_obs.map_or(0, |o| o.time_usec);
+        self.actuate(t)?;
+        if let Some(last) = self.last_obs {
+            self.publish(&last, flags::END_OF_RUN)?;
+        }
+        Ok(ended)
+    }
+}

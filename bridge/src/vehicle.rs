@@ -1,0 +1,384 @@
+//! `hil vehicle`: our plant behind a wire, playing the simulator's side of either protocol, so
+//! that controller ↔ bridge ↔ UDP or serial ↔ vehicle is a whole rig on one machine.
+//!
+//! In lockstep the vehicle sends state k and waits for the command answering it (MAVLink: the
+//! same time stamp; ArduPilot JSON: the next servo packet, the first one only starting the
+//! physics), applies it, logs, and integrates one step, as `hil sim` does.
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use hil_common::clock::monotonic_ns;
+use hil_common::flight_stats::FlightStats;
+use hil_common::log_writer::spawn_writer;
+use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
+use hil_common::reference::Reference;
+use hil_common::report::FlightSummary;
+use hil_common::runlog::{RunLogError, RunRow};
+use hil_common::shutdown::Shutdown;
+use hil_common::sync::SyncMode;
+use hil_common::timing::Timing;
+use hil_plant::node::LogOptions;
+use hil_plant::plant::{Plant, PlantError, PlantOptions};
+use hil_plant::{Disturbance, Params, state};
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::codec::{Protocol, Received, VehicleCodec};
+use crate::frames::Origin;
+use crate::observation::DropCounts;
+use crate::wire::{self, Wire, WireError};
+
+#[derive(Debug, Clone)]
+pub struct VehicleOptions {
+    pub link: String,
+    pub bind: Option<SocketAddr>,
+    pub protocol: Protocol,
+    pub sync: SyncMode,
+    pub wait: WaitStrategy,
+    pub params: Params,
+    pub disturbance: Disturbance,
+    pub reference: Reference,
+    pub timing: Timing,
+    pub law: String,
+    pub origin: Origin,
+    /// MAVLink: send ODOMETRY instead of HIL_STATE_QUATERNION.
+    pub odometry: bool,
+    pub log: Option<LogOptions>,
+    /// How long to wait for the bridge's first command, and for each one in lockstep.
+    pub peer_timeout: Duration,
+}
+
+#[derive(Debug, Error)]
+pub enum VehicleError {
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    #[error(transparent)]
+    Log(#[from] RunLogError),
+    #[error(transparent)]
+    Pacer(#[from] PacerError),
+    #[error("no command from the bridge over {link} for {waited_ms} ms (at t = {sim_time:.3} s)")]
+    NoCommand {
+        link: String,
+        waited_ms: u64,
+        sim_time: f64,
+    },
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct VehicleReport {
+    #[serde(flatten)]
+    pub summary: FlightSummary,
+    pub protocol: &'static str,
+    pub link: String,
+    pub sync: String,
+    pub commands: u64,
+    pub disarmed_commands: u64,
+    pub drops: DropCounts,
+    pub foreign_datagrams: u64,
+    pub log_rows: Option<u64>,
+    pub ended: &'static str,
+}
+
+struct Vehicle<'a> {
+    opts: &'a VehicleOptions,
+    shutdown: &'a Shutdown,
+    wire: Box<dyn Wire>,
+    codec: VehicleCodec,
+    plant: Plant,
+    stats: FlightStats,
+    rows: Option<hil_common::log_writer::RowSink>,
+    out: Vec<u8>,
+    buf: Vec<u8>,
+    commands: u64,
+    disarmed: u64,
+    oversized: u64,
+}
+
+pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, VehicleError> {
+    let wire = wire::open(&opts.link, opts.bind)?;
+    tracing::info!("vehicle: {} over {}", opts.protocol.name(), wire.describe());
+    let start = opts.reference.start();
+    let plant = Plant::new(
+        opts.params,
+        PlantOptions {
+            dt: opts.timing.dt(),
+            initial: state::at_rest(start.p[0], start.p[1], start.p[2], start.psi),
+            disturbance: opts.disturbance,
+        },
+    )?;
+    let (rows, writer) = match &opts.log {
+        Some(l) => {
+            let (mut sink, w) = spawn_writer(&l.path, l.decimate, 60_000)?;
+            sink.wait_when_full(opts.sync == SyncMode::Lockstep);
+            (Some(sink), Some(w))
+        }
+        None => (None, None),
+    };
+    let mut v = Vehicle {
+        opts,
+        shutdown,
+        codec: VehicleCodec::new(opts.protocol, opts.origin, opts.odometry),
+        wire,
+        plant,
+        stats: FlightStats::new(opts.timing.duration_s),
+        rows,
+        out: Vec::with_capacity(1024),
+        buf: vec![0; 4096],
+        commands: 0,
+        disarmed: 0,
+        oversized: 0,
+    };
+    let started = monotonic_ns();
+    let ended = match opts.sync {
+        SyncMode::Lockstep => v.lockstep()?,
+        _ => v.free()?,
+    };
+    let wall = (monotonic_ns() - started) as f64 / 1e9;
+    drop(v.rows.take());
+    let log_rows = writer.map(|w| w.finish()).transpose()?;
+    let steps = v.plant.steps();
+    Ok(VehicleReport {
+        summary: FlightSummary {
+            law: opts.law.clone(),
+            reference: opts.reference.name().to_owned(),
+            duration_s: opts.timing.duration_s,
+            plant_rate_hz: opts.timing.plant_rate_hz,
+            control_rate_hz: opts.timing.control_rate_hz,
+            steps,
+            figures: v.stats.figures(),
+            steps_per_s: steps as f64 / wall,
+            loop_wall_time_s: wall,
+        },
+        protocol: opts.protocol.name(),
+        link: v.wire.describe(),
+        sync: opts.sync.to_string(),
+        commands: v.commands,
+        disarmed_commands: v.disarmed,
+        drops: {
+            let mut d = v.codec.drops();
+            d.too_long += v.oversized;
+            d
+        },
+        foreign_datagrams: v.wire.foreign(),
+        log_rows,
+        ended,
+    })
+}
+
+impl Vehicle<'_> {
+    fn time_usec(&self) -> u64 {
+        (self.plant.time() * 1e6).round() as u64
+    }
+
+    /// The specific force in body FRD, for ArduPilot's IMU: the thrust only (no drag model).
+    fn accel_body_frd(&self) -> [f64; 3] {
+        [
+            0.0,
+            0.0,
+            -self.plant.inputs()[0] / self.plant.model().mass(),
+        ]
+    }
+
+    /// One read of the wire; an oversized datagram is dropped whole and counted.
+    fn recv(&mut self, timeout: Duration) -> Result<Option<usize>, VehicleError> {
+        match self.wire.recv(&mut self.buf, timeout) {
+            Ok(n) => Ok(n),
+            Err(WireError::Truncated { .. }) => {
+                self.oversized += 1;
+                Ok(None)
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    fn send_state(&mut self) -> Result<(), VehicleError> {
+        let (t, s, a) = (self.time_usec(), *self.plant.state(), self.accel_body_frd());
+        self.codec.state(t, &s, a, &mut self.out);
+        self.wire.send(&self.out)?;
+        Ok(())
+    }
+
+    fn apply(&mut self, r: &Received) {
+        self.commands += 1;
+        let omega = if r.armed {
+            r.omega
+        } else {
+            self.disarmed += 1;
+            [0.0; 4]
+        };
+        let _ = self.plant.set_rotor_command(omega);
+        self.stats.control_update(false);
+    }
+
+    fn record(&mut self) -> bool {
+        let t = self.plant.time();
+        let r = self.opts.reference.sample(t);
+        self.stats
+            .record(t, self.plant.state(), &r, self.plant.rotor_speeds());
+        if let Some(rows) = &mut self.rows {
+            rows.push(
+                self.plant.steps(),
+                RunRow {
+                    t,
+                    state: *self.plant.state(),
+                    reference: [r.p[0], r.p[1], r.p[2], r.psi],
+                    u: *self.plant.inputs(),
+                    w: *self.plant.rotor_speeds(),
+                },
+            );
+        }
+        if self.plant.has_diverged() {
+            self.stats.diverged(t);
+            return true;
+        }
+        false
+    }
+
+    /// Waits for a command `wanted` accepts, up to the peer timeout.
+    fn wait_command(
+        &mut self,
+        wanted: &dyn Fn(&Received) -> bool,
+    ) -> Result<Option<Received>, VehicleError> {
+        let start = monotonic_ns();
+        let limit = self.opts.peer_timeout.as_nanos() as u64;
+        let omega_max = self.opts.params.omega_max;
+        loop {
+            if self.shutdown.requested() {
+                return Ok(None);
+            }
+            let mut got = None;
+            if let Some(n) = self.recv(Duration::from_millis(1))? {
+                self.codec.feed(&self.buf[..n], omega_max, &mut |r| {
+                    if wanted(&r) {
+                        got = Some(r);
+                    }
+                });
+            }
+            if got.is_some() {
+                return Ok(got);
+            }
+            if monotonic_ns() - start > limit {
+                return Err(VehicleError::NoCommand {
+                    link: self.wire.describe(),
+                    waited_ms: limit / 1_000_000,
+                    sim_time: self.plant.time(),
+                });
+            }
+        }
+    }
+
+    fn lockstep(&mut self) -> Result<&'static str, VehicleError> {
+        let json = self.opts.protocol == Protocol::ArdupilotJson;
+        let mut last_frame: Option<u32> = None;
+        if json {
+            // The bridge's first packet only starts the physics: answer it with state 0.
+            let Some(first) = self.wait_command(&|_| true)? else {
+                return Ok("signal");
+            };
+            last_frame = first.frame_count;
+            self.send_state()?;
+        } else {
+            // State 0 again and again until the bridge answers it: a listening vehicle learns
+            // where the bridge is only from the bridge's first datagram.
+            let start = monotonic_ns();
+            let limit = self.opts.peer_timeout.as_nanos() as u64;
+            let omega_max = self.opts.params.omega_max;
+            let first = loop {
+                self.send_state()?;
+                let mut got = None;
+                let until = monotonic_ns() + 20_000_000;
+                while got.is_none() && monotonic_ns() < until {
+                    if let Some(n) = self.recv(Duration::from_millis(5))? {
+                        self.codec.feed(&self.buf[..n], omega_max, &mut |r| {
+                            if r.time_usec == Some(0) {
+                                got = Some(r);
+                            }
+                        });
+                    }
+                }
+                if let Some(r) = got {
+                    break r;
+                }
+                if self.shutdown.requested() {
+                    return Ok("signal");
+                }
+                if monotonic_ns() - start > limit {
+                    return Err(VehicleError::NoCommand {
+                        link: self.wire.describe(),
+                        waited_ms: limit / 1_000_000,
+                        sim_time: 0.0,
+                    });
+                }
+            };
+            self.apply(&first);
+            if self.record() {
+                return Ok("diverged");
+            }
+            self.plant.step();
+            self.send_state()?;
+        }
+        loop {
+            let t = self.time_usec();
+            let lf = last_frame;
+            let wanted = move |r: &Received| match (r.time_usec, r.frame_count) {
+                (Some(ts), _) => ts == t,
+                (None, Some(fc)) => lf.is_none_or(|l| fc != l),
+                _ => false,
+            };
+            let Some(cmd) = self.wait_command(&wanted)? else {
+                return Ok("signal");
+            };
+            last_frame = cmd.frame_count.or(last_frame);
+            self.apply(&cmd);
+            if self.record() {
+                return Ok("diverged");
+            }
+            if self.plant.steps() >= self.opts.timing.steps {
+                return Ok("completed");
+            }
+            self.plant.step();
+            self.send_state()?;
+        }
+    }
+
+    fn free(&mut self) -> Result<&'static str, VehicleError> {
+        let mut pacer = Pacer::new(PacerConfig::new(
+            self.opts.timing.period_ns(),
+            self.opts.wait,
+        ))?;
+        // Announce ourselves, then fly once the bridge answers.
+        self.send_state()?;
+        let Some(first) = self.wait_command(&|_| true)? else {
+            return Ok("signal");
+        };
+        self.apply(&first);
+        let omega_max = self.opts.params.omega_max;
+        pacer.start();
+        loop {
+            pacer.wait();
+            let mut newest = None;
+            while let Some(n) = self.recv(Duration::ZERO)? {
+                self.codec
+                    .feed(&self.buf[..n], omega_max, &mut |r| newest = Some(r));
+            }
+            if let Some(r) = newest {
+                self.apply(&r);
+            }
+            if self.record() {
+                return Ok("diverged");
+            }
+            self.send_state()?;
+            if self.plant.steps() >= self.opts.timing.steps {
+                return Ok("completed");
+            }
+            self.plant.step();
+            pacer.finish_step();
+            if self.shutdown.requested() {
+                return Ok("signal");
+            }
+        }
+    }
+}

@@ -1,0 +1,201 @@
+//! `hil bridge` and `hil vehicle`.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::{Args, ValueEnum};
+use hil_bridge::codec::Protocol;
+use hil_bridge::frames::Origin;
+use hil_bridge::node::{self, BridgeOptions};
+use hil_bridge::vehicle::{self, VehicleOptions};
+use hil_common::shutdown::Shutdown;
+use hil_common::sync::SyncMode;
+use hil_plant::node::LogOptions;
+
+use super::flight_args::FlightArgs;
+use super::process_args::RunArgs;
+use super::{Failure, input, runtime};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ProtocolArg {
+    /// MAVLink v2 HIL (PX4's): HIL_ACTUATOR_CONTROLS out, HIL_STATE_QUATERNION or ODOMETRY in.
+    Mavlink,
+    /// ArduPilot's SITL JSON interface: servo packets out, JSON states in.
+    ArdupilotJson,
+}
+
+impl From<ProtocolArg> for Protocol {
+    fn from(p: ProtocolArg) -> Self {
+        match p {
+            ProtocolArg::Mavlink => Protocol::Mavlink,
+            ProtocolArg::ArdupilotJson => Protocol::ArdupilotJson,
+        }
+    }
+}
+
+/// A duration written like `100ms`, `2s`, `1500us`.
+pub fn duration(s: &str) -> Result<Duration, String> {
+    let d = humantime::parse_duration(s).map_err(|e| format!("`{s}`: {e} (write e.g. 100ms)"))?;
+    if d.is_zero() {
+        Err(format!("`{s}` must be longer than 0"))
+    } else {
+        Ok(d)
+    }
+}
+
+fn origin(s: &str) -> Result<Origin, String> {
+    s.parse::<Origin>().map_err(|e| e.to_string())
+}
+
+/// Take the plant's place on the iceoryx2 topics and connect them to a real vehicle or an
+/// external simulator over MAVLink HIL or ArduPilot's SITL JSON, by UDP or a serial port.
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:\n  \
+    hil bridge --link udp://127.0.0.1:14560 --sync lockstep     # a MAVLink simulator listening there\n  \
+    hil bridge --link serial:///dev/ttyACM0?baud=921600\n  \
+    hil bridge --link udp://127.0.0.1:9002 --protocol ardupilot-json")]
+pub struct BridgeArgs {
+    #[command(flatten)]
+    pub flight: FlightArgs,
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// `udp://HOST:PORT` (the peer listens), `udp-listen://HOST:PORT` (we listen),
+    /// `serial:///dev/ttyX?baud=921600`.
+    #[arg(long, value_name = "URL")]
+    pub link: String,
+    /// Local address for `udp://` (only 127.0.0.1 unless told).
+    #[arg(long, value_name = "ADDR")]
+    pub bind: Option<SocketAddr>,
+    #[arg(long, value_enum, default_value = "mavlink")]
+    pub protocol: ProtocolArg,
+    /// No fresh RotorCommand for this long: motors off, disarmed. Default: 3 control periods
+    /// (free), 100ms (lockstep).
+    #[arg(long, value_name = "DURATION", value_parser = duration)]
+    pub cmd_timeout: Option<Duration>,
+    /// No vehicle state for this long: State published invalid, motors off.
+    #[arg(long, value_name = "DURATION", value_parser = duration, default_value = "100ms")]
+    pub state_timeout: Duration,
+    /// Accept only this MAVLink system id (default: the first one heard).
+    #[arg(long, value_name = "N")]
+    pub peer_sysid: Option<u8>,
+    /// Flat-earth origin of HIL_STATE_QUATERNION positions: `LAT,LON,ALT`.
+    #[arg(long, value_name = "LAT,LON,ALT", value_parser = origin, default_value = "47.397742,8.545594,488.0")]
+    pub origin: Origin,
+    /// Print only the report, as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
+    let flight = args.flight.flight()?;
+    args.run.ipc().config().map_err(input)?;
+    let sync: SyncMode = args.run.sync.into();
+    let control_rate = flight.timing.control_rate_hz;
+    let cmd_timeout = args.cmd_timeout.unwrap_or(match sync {
+        SyncMode::Lockstep => Duration::from_millis(100),
+        _ => Duration::from_nanos(3 * flight.timing.control_period_ns()),
+    });
+    let opts = BridgeOptions {
+        topics: args.run.topics(),
+        ipc: args.run.ipc(),
+        link: args.link.clone(),
+        bind: args.bind,
+        protocol: args.protocol.into(),
+        sync,
+        wait: args.run.wait.into(),
+        control_rate_hz: control_rate,
+        omega_max: flight.config.params.omega_max,
+        cmd_timeout,
+        state_timeout: args.state_timeout,
+        peer_sysid: args.peer_sysid,
+        origin: args.origin,
+        duration_s: Some(flight.timing.duration_s),
+        peer_timeout: args.run.peer_timeout(),
+    };
+    let shutdown = Shutdown::on_signals().map_err(runtime)?;
+    let report = node::run(&opts, &shutdown).map_err(|e| match e {
+        hil_bridge::node::BridgeError::Wire(w) if w.is_input() => input(w),
+        other => runtime(other),
+    })?;
+    let text = serde_json::to_string_pretty(&report).map_err(runtime)?;
+    if args.json {
+        println!("{text}");
+    } else {
+        eprintln!("{text}");
+    }
+    Ok(())
+}
+
+/// Our plant behind a wire: the simulator's side of MAVLink HIL or ArduPilot's JSON, so that
+/// controller ↔ bridge ↔ UDP or serial ↔ vehicle is a whole rig on one machine.
+#[derive(Debug, Args)]
+#[command(after_help = "Example (three shells):\n  \
+    hil vehicle --link udp-listen://127.0.0.1:14560 --sync lockstep --out rig.csv\n  \
+    hil bridge --link udp://127.0.0.1:14560 --sync lockstep\n  \
+    hil controller --sync lockstep")]
+pub struct VehicleArgs {
+    #[command(flatten)]
+    pub flight: FlightArgs,
+    #[command(flatten)]
+    pub run: RunArgs,
+    #[arg(long, value_name = "URL")]
+    pub link: String,
+    #[arg(long, value_name = "ADDR")]
+    pub bind: Option<SocketAddr>,
+    #[arg(long, value_enum, default_value = "mavlink")]
+    pub protocol: ProtocolArg,
+    /// MAVLink: send ODOMETRY (LOCAL_NED / BODY_FRD) instead of HIL_STATE_QUATERNION.
+    #[arg(long)]
+    pub odometry: bool,
+    #[arg(long, value_name = "LAT,LON,ALT", value_parser = origin, default_value = "47.397742,8.545594,488.0")]
+    pub origin: Origin,
+    /// Write the run log (the CSV of `hil sim`) here.
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub decimate: u64,
+    /// Print only the report, as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
+    let flight = args.flight.flight()?;
+    let opts = VehicleOptions {
+        link: args.link.clone(),
+        bind: args.bind,
+        protocol: args.protocol.into(),
+        sync: args.run.sync.into(),
+        wait: args.run.wait.into(),
+        params: flight.config.params,
+        disturbance: flight.config.disturbance,
+        reference: flight.reference,
+        timing: flight.timing,
+        law: flight.law.to_string(),
+        origin: args.origin,
+        odometry: args.odometry,
+        log: args.out.clone().map(|path| LogOptions {
+            path,
+            decimate: args.decimate,
+        }),
+        peer_timeout: args.run.peer_timeout(),
+    };
+    let shutdown = Shutdown::on_signals().map_err(runtime)?;
+    let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {
+        hil_bridge::vehicle::VehicleError::Wire(w) if w.is_input() => input(w),
+        other => runtime(other),
+    })?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(runtime)?
+        );
+    } else {
+        print!(
+            "{}",
+            super::sim::summary_table_titled("hil vehicle", &report.summary)
+        );
+    }
+    Ok(())
+}
