@@ -4,89 +4,11 @@
 //! Every test has its own iceoryx2 domain (prefix and folder), so the tests run in parallel.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::{Duration, Instant};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
 
-use serde_json::Value;
-
-const HIL: &str = env!("CARGO_BIN_EXE_hil");
-
-/// One test's iceoryx2 domain: a unique prefix and its own folder.
-struct Domain {
-    prefix: String,
-    root: tempfile::TempDir,
-}
-
-impl Domain {
-    fn new() -> Self {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let prefix = format!(
-            "hilt{}x{}_",
-            std::process::id(),
-            N.fetch_add(1, Ordering::Relaxed)
-        );
-        Self {
-            prefix,
-            root: tempfile::tempdir().unwrap(),
-        }
-    }
-
-    fn args(&self) -> Vec<String> {
-        vec![
-            "--iox2-prefix".into(),
-            self.prefix.clone(),
-            "--iox2-root".into(),
-            format!("{}/", self.root.path().display()),
-        ]
-    }
-
-    /// Files this domain left in /dev/shm and in its folder.
-    fn leftovers(&self) -> Vec<String> {
-        let mut left: Vec<String> = std::fs::read_dir("/dev/shm")
-            .unwrap()
-            .filter_map(|e| e.ok())
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n.starts_with(&self.prefix))
-            .collect();
-        let mut stack = vec![self.root.path().to_owned()];
-        while let Some(dir) = stack.pop() {
-            for e in std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()) {
-                if e.file_type().unwrap().is_dir() {
-                    stack.push(e.path());
-                } else {
-                    left.push(e.path().display().to_string());
-                }
-            }
-        }
-        left
-    }
-
-    fn hil(&self, sub: &str, args: &[&str]) -> Command {
-        let mut c = Command::new(HIL);
-        c.arg(sub).args(args).args(self.args());
-        c
-    }
-
-    fn spawn(&self, sub: &str, args: &[&str]) -> Child {
-        self.hil(sub, args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    }
-}
-
-fn json_of(o: &Output, what: &str) -> Value {
-    assert!(
-        o.status.success(),
-        "{what} failed ({}): {}",
-        o.status,
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_slice(&o.stdout)
-        .unwrap_or_else(|e| panic!("{what}: {e}: {}", String::from_utf8_lossy(&o.stdout)))
-}
+mod common;
+use common::*;
 
 fn sim_log(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
     let out = dir.join(name);
@@ -269,40 +191,6 @@ fn the_loops_allocate_nothing_after_start_up_in_every_sync_mode() {
             );
         }
     }
-}
-
-/// Reads a child's stderr lines into a shared buffer, so a test can watch for a message.
-fn watch(child: &mut Child) -> std::sync::Arc<std::sync::Mutex<String>> {
-    use std::io::BufRead;
-    let buf = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
-    let err = child.stderr.take().unwrap();
-    let b = std::sync::Arc::clone(&buf);
-    std::thread::spawn(move || {
-        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
-            let mut s = b.lock().unwrap();
-            s.push_str(&line);
-            s.push('\n');
-        }
-    });
-    buf
-}
-
-fn wait_for_text(buf: &std::sync::Mutex<String>, needle: &str, limit: Duration) -> bool {
-    let start = Instant::now();
-    while start.elapsed() < limit {
-        if buf.lock().unwrap().contains(needle) {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    false
-}
-
-fn kill9(child: &mut Child) {
-    unsafe {
-        libc::kill(child.id() as i32, libc::SIGKILL);
-    }
-    let _ = child.wait();
 }
 
 #[test]
@@ -511,5 +399,37 @@ fn bad_process_options_are_refused_with_exit_code_2() {
             err.contains(name),
             "hil {sub} {args:?}: `{err}` does not name {name}"
         );
+    }
+}
+
+#[test]
+fn the_controller_log_holds_exactly_the_states_the_plant_logged_and_the_commands_it_applied() {
+    let dir = tempfile::tempdir().unwrap();
+    let (plant_csv, ctl_csv) = (dir.path().join("plant.csv"), dir.path().join("ctl.csv"));
+    let d = Domain::new();
+    let flight = ["--law", "fl", "--duration", "3", "--sync", "lockstep"];
+    let mut ctl_args = flight.to_vec();
+    ctl_args.extend(["--out", ctl_csv.to_str().unwrap(), "--json"]);
+    let ctl = d.spawn("controller", &ctl_args);
+    let mut plant_args = flight.to_vec();
+    plant_args.extend(["--out", plant_csv.to_str().unwrap(), "--json"]);
+    let plant = d.spawn("plant", &plant_args);
+    json_of(&plant.wait_with_output().unwrap(), "hil plant");
+    let cv = json_of(&ctl.wait_with_output().unwrap(), "hil controller");
+    let p = hil_common::runlog::read_file(&plant_csv).unwrap();
+    let c = hil_common::runlog::read_file(&ctl_csv).unwrap();
+    assert_eq!(cv["log_rows"], c.len() as u64);
+    assert_eq!(c.len(), 3001);
+    assert_eq!(p.len(), c.len());
+    for (k, (p, c)) in p.iter().zip(&c).enumerate() {
+        // Lockstep: the controller saw each plant state bit for bit, and the plant applied
+        // exactly the rotor speeds it commanded (no rotor saturates on this flight).
+        assert_eq!((p.t, p.state, p.reference), (c.t, c.state, c.reference), "row {k}");
+        assert_eq!(p.w, c.w, "row {k}");
+        // The plant logs the thrust and moments of the applied speeds, the controller those
+        // it asked for: the same up to the mixer's round trip.
+        for i in 0..4 {
+            assert!((p.u[i] - c.u[i]).abs() <= 1e-9 * (1.0 + c.u[i].abs()), "row {k} u{i}");
+        }
     }
 }

@@ -21,6 +21,13 @@ use crate::runlog::{RunLogError, RunRow, write_header, write_row};
 /// The longest a written row waits in the writer's buffer.
 pub const FLUSH_EVERY: Duration = Duration::from_millis(50);
 
+/// Where a process writes its run log, and which rows it keeps.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogOptions {
+    pub path: PathBuf,
+    pub decimate: u64,
+}
+
 /// The loop's end: keeps every `decimate`-th row it is given.
 pub struct RowSink {
     producer: rtrb::Producer<RunRow>,

@@ -18,6 +18,8 @@ use hil_common::alloc_count;
 use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, spawn_logger};
 use hil_common::histogram::LatencyHistogram;
+use hil_common::log_writer::{LogOptions, RowSink, spawn_writer};
+use hil_common::runlog::{RunLogError, RunRow};
 use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
@@ -50,6 +52,8 @@ pub struct ControllerNodeOptions {
     pub peer_timeout: Duration,
     /// Put every histogram whole into the report (for `hil bench`).
     pub export_histograms: bool,
+    /// The controller's own run log: each State as it was received, and the command sent.
+    pub log: Option<LogOptions>,
 }
 
 #[derive(Debug, Error)]
@@ -62,6 +66,8 @@ pub enum ControllerNodeError {
     Rt(#[from] RtError),
     #[error(transparent)]
     Pacer(#[from] PacerError),
+    #[error(transparent)]
+    Log(#[from] RunLogError),
     #[error(
         "no plant after {waited:.1} s: nothing publishes on `{topic}` (start `hil plant --run-id \
          {run_id}` with the same --iox2-prefix)"
@@ -84,9 +90,13 @@ pub struct ControllerReport {
     pub process: ProcessFigures,
     /// Simulated time of the last State answered.
     pub last_sim_time: f64,
+    /// Rows written to the controller's log, if it keeps one.
+    pub log_rows: Option<u64>,
 }
 
 const EVENT_RING: usize = 1024;
+/// Rows the log ring holds: seconds of a 1 kHz loop, so the writer may fall far behind.
+const LOG_RING_ROWS: usize = 60_000;
 
 #[derive(Debug, Default)]
 struct Counters {
@@ -149,6 +159,7 @@ struct Loop<'a, L: Link<RotorCommand, StateMsg>> {
     shutdown: &'a Shutdown,
     link: L,
     events: EventSink,
+    rows: Option<RowSink>,
     c: Counters,
     session: u64,
     seq: u64,
@@ -206,12 +217,22 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
     let (events, logger) = spawn_logger("controller", EVENT_RING);
+    let (rows, writer) = match &opts.log {
+        Some(log) => {
+            let (mut sink, writer) = spawn_writer(&log.path, log.decimate, LOG_RING_ROWS)?;
+            // Lockstep has no deadline: wait for the writer rather than lose a row.
+            sink.wait_when_full(opts.sync == SyncMode::Lockstep);
+            (Some(sink), Some(writer))
+        }
+        None => (None, None),
+    };
     let mut lp = Loop {
         ctl,
         opts,
         shutdown,
         link,
         events,
+        rows,
         c: Counters::default(),
         session: new_session(),
         seq: 0,
@@ -273,7 +294,7 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
             let after = hil_common::clock::thread_context_switches();
             (after.0 - switches_before.0, after.1 - switches_before.1)
         },
-        dropped_log_rows: lp.events.dropped(),
+        dropped_log_rows: lp.events.dropped() + lp.rows.as_ref().map_or(0, RowSink::dropped),
         rt: grant.items.clone(),
         ended: ended.into(),
         transport: lp.link.transport().into(),
@@ -288,11 +309,14 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
     };
     let last_sim_time = lp.last_sim_time;
     logger.finish();
+    drop(lp.rows.take());
     drop(lp);
     drop(grant);
+    let log_rows = writer.map(|w| w.finish()).transpose()?;
     Ok(ControllerReport {
         process,
         last_sim_time,
+        log_rows,
     })
 }
 
@@ -329,7 +353,8 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
     /// Computes and sends the command answering `s`, read at `read_ns`.
     #[inline]
     fn answer(&mut self, s: &StateMsg, read_ns: u64) -> Result<(), ControllerNodeError> {
-        let cmd = self.ctl.step(s.sim_time, &s.x, &s.omega);
+        let r = self.ctl.reference().sample(s.sim_time);
+        let cmd = self.ctl.step_with(&r, &s.x, &s.omega);
         let written_ns = monotonic_ns();
         let compute_ns = written_ns - read_ns;
         let mut f = 0;
@@ -353,6 +378,18 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
         // plant reads it on its own clock.
         if self.opts.sync != SyncMode::Free && self.opts.wait != WaitStrategy::Spin {
             self.link.wake_peer()?;
+        }
+        if let Some(rows) = &mut self.rows {
+            rows.push(
+                self.seq,
+                RunRow {
+                    t: s.sim_time,
+                    state: s.x,
+                    reference: [r.p[0], r.p[1], r.p[2], r.psi],
+                    u: cmd.requested,
+                    w: cmd.omega,
+                },
+            );
         }
         self.seq += 1;
         self.compute.record(compute_ns);

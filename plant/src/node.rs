@@ -11,7 +11,6 @@
 //! The loop allocates nothing, locks nothing and logs nothing: events go to a logger thread and
 //! log rows to a writer thread, through wait-free rings.
 
-use std::path::PathBuf;
 use std::str::FromStr;
 use std::time::Duration;
 
@@ -28,6 +27,7 @@ use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::reference::{RefSample, Reference};
 use hil_common::report::{FlightSummary, ProcessFigures, histogram_map};
 use hil_common::rt::{self, RtError, RtRequest};
+pub use hil_common::log_writer::LogOptions;
 use hil_common::runlog::{RunLogError, RunRow};
 use hil_common::shutdown::Shutdown;
 use hil_common::sync::SyncMode;
@@ -64,12 +64,6 @@ impl FromStr for FailsafeMode {
     }
 }
 
-/// Where the run log goes.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct LogOptions {
-    pub path: PathBuf,
-    pub decimate: u64,
-}
 
 /// Everything the plant process is run with.
 #[derive(Debug, Clone)]

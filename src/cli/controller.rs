@@ -1,8 +1,10 @@
 //! `hil controller`: the controller process.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Args;
+use hil_common::log_writer::LogOptions;
 use hil_common::shutdown::Shutdown;
 use hil_controller::node::{self, ControllerNodeOptions, default_state_timeout};
 
@@ -17,7 +19,8 @@ use super::{Failure, input, runtime};
 #[command(after_help = "Examples (two shells, the same options):\n  \
     hil plant --sync lockstep --out run.csv      # shell 1\n  \
     hil controller --sync lockstep               # shell 2\n  \
-    hil controller --law fl --sync triggered --wait spin --cpu 1 --json")]
+    hil controller --law fl --sync triggered --wait spin --cpu 1 --json\n  \
+    hil controller --sync lockstep --out seen.csv   # what the controller saw and sent")]
 pub struct ControllerArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -29,6 +32,13 @@ pub struct ControllerArgs {
     /// reported lost. Default: 3 control periods.
     #[arg(long, value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
     pub state_timeout: Option<f64>,
+    /// Write the controller's run log here: per answered State, the state as received, the
+    /// reference, and the thrust/moments and rotor speeds commanded (the CSV of `hil sim`).
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// Keep every Nth answered State in the log.
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub decimate: u64,
     /// Print only the figures, as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -55,6 +65,10 @@ pub fn options(
         state_timeout,
         peer_timeout: args.run.peer_timeout(),
         export_histograms: args.run.histograms,
+        log: args.out.clone().map(|path| LogOptions {
+            path,
+            decimate: args.decimate,
+        }),
     };
     Ok((controller, opts))
 }

@@ -22,6 +22,7 @@ pub fn controller_json(law: &str, r: &ControllerReport) -> Value {
         "law": law,
         "sync": r.process.sync,
         "last_sim_time_s": r.last_sim_time,
+        "log_rows": r.log_rows,
         "processes": { "controller": figures(&r.process) },
     })
 }
