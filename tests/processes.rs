@@ -424,12 +424,19 @@ fn the_controller_log_holds_exactly_the_states_the_plant_logged_and_the_commands
     for (k, (p, c)) in p.iter().zip(&c).enumerate() {
         // Lockstep: the controller saw each plant state bit for bit, and the plant applied
         // exactly the rotor speeds it commanded (no rotor saturates on this flight).
-        assert_eq!((p.t, p.state, p.reference), (c.t, c.state, c.reference), "row {k}");
+        assert_eq!(
+            (p.t, p.state, p.reference),
+            (c.t, c.state, c.reference),
+            "row {k}"
+        );
         assert_eq!(p.w, c.w, "row {k}");
         // The plant logs the thrust and moments of the applied speeds, the controller those
         // it asked for: the same up to the mixer's round trip.
         for i in 0..4 {
-            assert!((p.u[i] - c.u[i]).abs() <= 1e-9 * (1.0 + c.u[i].abs()), "row {k} u{i}");
+            assert!(
+                (p.u[i] - c.u[i]).abs() <= 1e-9 * (1.0 + c.u[i].abs()),
+                "row {k} u{i}"
+            );
         }
     }
 }

@@ -7,7 +7,8 @@ pub struct Case {
     pub law: String,
     pub sync: String,
     pub wait: String,
-    /// `iceoryx2`, `udp` or `uds`.
+    /// `iceoryx2`, `udp` or `uds`; or `bridge`: the plant replaced by `hil bridge` and
+    /// `hil vehicle`, MAVLink over UDP on 127.0.0.1 between them (lockstep only).
     pub transport: String,
 }
 
@@ -67,6 +68,29 @@ pub fn matrix(
     cases
 }
 
+/// The bridge rows: `LAW/lockstep/WAIT/bridge` for each wait, each right after its iceoryx2 twin
+/// `LAW/lockstep/WAIT/iceoryx2` (appended first unless the matrix has it), so that the two run
+/// one after the other.
+pub fn with_bridge(mut cases: Vec<Case>, law: &str, waits: &[String]) -> Vec<Case> {
+    for wait in waits {
+        let bridge = Case {
+            law: law.to_owned(),
+            sync: "lockstep".into(),
+            wait: wait.clone(),
+            transport: "bridge".into(),
+        };
+        let twin = bridge.on_iceoryx2();
+        match cases.iter().position(|c| *c == twin) {
+            Some(i) => cases.insert(i + 1, bridge),
+            None => {
+                cases.push(twin);
+                cases.push(bridge);
+            }
+        }
+    }
+    cases
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -90,6 +114,39 @@ mod tests {
         assert_eq!(
             m.last().unwrap().on_iceoryx2().name(),
             "lqr/triggered/spin/iceoryx2"
+        );
+    }
+
+    #[test]
+    fn every_bridge_row_has_its_lockstep_twin_on_iceoryx2_once() {
+        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        let names = |c: &[Case]| c.iter().map(Case::name).collect::<Vec<_>>();
+        let m = with_bridge(
+            matrix(&s(&["lqr"]), &s(&["triggered"]), &s(&["spin"]), &[]),
+            "lqr",
+            &s(&["spin"]),
+        );
+        assert_eq!(
+            names(&m),
+            [
+                "lqr/triggered/spin/iceoryx2",
+                "lqr/lockstep/spin/iceoryx2",
+                "lqr/lockstep/spin/bridge"
+            ]
+        );
+        let m = with_bridge(
+            matrix(&s(&["lqr"]), &s(&["lockstep"]), &s(&["sleep", "spin"]), &[]),
+            "lqr",
+            &s(&["sleep", "spin"]),
+        );
+        assert_eq!(
+            names(&m),
+            [
+                "lqr/lockstep/sleep/iceoryx2",
+                "lqr/lockstep/sleep/bridge",
+                "lqr/lockstep/spin/iceoryx2",
+                "lqr/lockstep/spin/bridge"
+            ]
         );
     }
 }

@@ -2,7 +2,9 @@
 //! core and the controller to the other, as two processes of the real binary, for every case of
 //! a matrix (laws × sync modes × wait strategies), side by side in one run with the same loops
 //! over UDP and Unix datagram sockets and with the floor (the raw iceoryx2 round trip and a bare
-//! timer loop).
+//! timer loop). With `--bridge`, also the round trip through the bridge: `hil bridge` and
+//! `hil vehicle` in the plant's place, MAVLink over UDP between them, next to the lockstep loop
+//! on iceoryx2 alone.
 //!
 //! Every figure is a percentile over many steps, read from hdrhistograms with nanosecond
 //! resolution; no single timing is reported.
@@ -84,18 +86,27 @@ pub fn run(
     }
     progress(total, total, "done");
     let cases: Vec<CaseReport> = results.iter().map(CaseReport::new).collect();
-    let granted = results.first().map_or(serde_json::Value::Null, |f| {
-        serde_json::json!({
-            "plant": f.plant["processes"]["plant"]["rt"],
-            "controller": f.controller["processes"]["controller"]["rt"],
-        })
-    });
+    let granted =
+        results
+            .iter()
+            .find(|r| r.bridge.is_none())
+            .map_or(serde_json::Value::Null, |f| {
+                serde_json::json!({
+                    "plant": f.plant["processes"]["plant"]["rt"],
+                    "controller": f.controller["processes"]["controller"]["rt"],
+                })
+            });
     let report = BenchReport {
         machine: machine::Machine::describe(),
         settings: Settings {
             rate_hz: r.rate_hz,
             duration_s: r.duration_s,
             cpus: r.cpus,
+            bridge_cpus: opts
+                .cases
+                .iter()
+                .any(|c| c.transport == "bridge")
+                .then_some(r.bridge_cpus),
             rt_priority: r.rt_priority,
             cpu_dma_latency: r.cpu_dma_latency,
             granted,

@@ -20,6 +20,8 @@ pub struct Settings {
     pub rate_hz: f64,
     pub duration_s: f64,
     pub cpus: (usize, usize),
+    /// Bridge cases (if any): the CPUs of (bridge, vehicle); the controller's is `cpus.1`.
+    pub bridge_cpus: Option<(usize, usize)>,
     pub rt_priority: Option<i32>,
     pub cpu_dma_latency: Option<i32>,
     /// What the plant and the controller of the first case were granted.
@@ -32,6 +34,8 @@ pub struct CaseReport {
     pub law: String,
     pub sync: String,
     pub wait: String,
+    /// `iceoryx2`, `udp`, `uds`, or `bridge` (controller → bridge → MAVLink over UDP → vehicle
+    /// and back, lockstep).
     pub transport: String,
     /// Controller steps (commands sent).
     pub steps: u64,
@@ -47,10 +51,19 @@ pub struct CaseReport {
     /// SCHED_FIFO asked for (never for spin while RT throttling is on).
     pub fifo: bool,
     pub compute_ns: LatencySummary,
+    /// State published → the command answering it received, at the plant. A bridge case: at the
+    /// vehicle, state sent on the wire → the command answering it received and decoded (the
+    /// whole round trip controller → bridge → UDP → vehicle → bridge → controller).
     pub latency_ns: LatencySummary,
+    /// Controller: free, lateness after its deadline; triggered and lockstep, State published →
+    /// read.
     pub wake_late_ns: LatencySummary,
     pub period_ns: LatencySummary,
     pub plant_wake_late_ns: LatencySummary,
+    /// A bridge case: at the bridge, vehicle state received → the command answering it sent (the
+    /// iceoryx2 round trip through the controller, and the bridge's decoding and encoding);
+    /// empty in the other cases.
+    pub bridge_latency_ns: LatencySummary,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -83,6 +96,9 @@ fn u(v: &Value) -> u64 {
 
 impl CaseReport {
     pub fn new(r: &CaseResult) -> Self {
+        if let Some(bridge) = &r.bridge {
+            return Self::bridged(r, bridge);
+        }
         let p = &r.plant["processes"]["plant"];
         let c = &r.controller["processes"]["controller"];
         Self {
@@ -109,6 +125,56 @@ impl CaseReport {
             wake_late_ns: summary(r.hist.get("wake_late_ns")),
             period_ns: summary(r.hist.get("period_ns")),
             plant_wake_late_ns: summary(r.hist.get("plant_wake_late_ns")),
+            bridge_latency_ns: LatencySummary::default(),
+        }
+    }
+
+    /// A bridge case: the vehicle in the plant's columns, the bridge's counters with the
+    /// controller's. Frames the decoders dropped count as dropped, but `unused` ones (a
+    /// HEARTBEAT, say: expected, not a loss); stale time stamps as stale.
+    fn bridged(r: &CaseResult, b: &Value) -> Self {
+        let v = &r.plant;
+        let c = &r.controller["processes"]["controller"];
+        let lost = |d: &Value| {
+            [
+                "malformed",
+                "bad_crc",
+                "other_system",
+                "bad_value",
+                "too_long",
+            ]
+            .iter()
+            .map(|k| u(&d[*k]))
+            .sum::<u64>()
+        };
+        Self {
+            name: r.case.name(),
+            law: r.case.law.clone(),
+            sync: r.case.sync.clone(),
+            wait: r.case.wait.clone(),
+            transport: r.case.transport.clone(),
+            steps: u(&c["steps"]),
+            overruns: u(&c["overruns"]),
+            plant_steps: u(&v["steps"]),
+            plant_overruns: 0,
+            dropped_samples: u(&c["dropped_samples"]) + lost(&b["drops"]) + lost(&v["drops"]),
+            stale_samples: u(&c["stale_states"])
+                + u(&b["stale_commands"])
+                + u(&b["drops"]["stale_time"])
+                + u(&v["drops"]["stale_time"]),
+            rejected_samples: u(&c["rejected_samples"]) + u(&b["rejected_commands"]),
+            failsafe_entries: u(&b["failsafe_entries"]) + u(&b["state_timeouts"]),
+            loop_allocations: [
+                b["loop_allocations"].as_u64(),
+                c["loop_allocations"].as_u64(),
+            ],
+            fifo: r.fifo,
+            compute_ns: summary(r.hist.get("compute_ns")),
+            latency_ns: summary(r.hist.get("latency_ns")),
+            wake_late_ns: summary(r.hist.get("wake_late_ns")),
+            period_ns: summary(r.hist.get("period_ns")),
+            plant_wake_late_ns: LatencySummary::default(),
+            bridge_latency_ns: summary(r.hist.get("bridge_latency_ns")),
         }
     }
 }
@@ -165,10 +231,14 @@ pub fn table(r: &BenchReport) -> String {
     let mut s = String::new();
     let m = &r.machine;
     let st = &r.settings;
+    let bridged = match st.bridge_cpus {
+        Some((b, v)) => format!(" (bridge rows: bridge on CPU {b}, vehicle on CPU {v})"),
+        None => String::new(),
+    };
     let _ = writeln!(
         s,
-        "hil bench: {} Hz, {} s per case, plant on CPU {}, controller on CPU {}; {} ({} cores), \
-         kernel {}, RT throttling {}, SCHED_FIFO {}",
+        "hil bench: {} Hz, {} s per case, plant on CPU {}, controller on CPU {}{bridged}; {} \
+         ({} cores), kernel {}, RT throttling {}, SCHED_FIFO {}",
         st.rate_hz,
         st.duration_s,
         st.cpus.0,
@@ -189,18 +259,41 @@ pub fn table(r: &BenchReport) -> String {
         "  {:<36} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
         "µs", "p50", "p90", "p99", "p99.9", "p99.99", "max", "mean", "count"
     );
-    let sections: [(&str, Pick); 4] = [
-        ("State → command latency (plant)", |c| &c.latency_ns),
-        ("controller compute (State read → command written)", |c| {
-            &c.compute_ns
-        }),
-        ("controller wake-up lateness", |c| &c.wake_late_ns),
-        ("controller period", |c| &c.period_ns),
+    let any_bridge = r.cases.iter().any(|c| c.transport == "bridge");
+    let latency_title = if any_bridge {
+        "State → command latency (plant: State published → command received; bridge rows: at \
+         the vehicle, state sent on UDP → command received)"
+    } else {
+        "State → command latency (plant)"
+    };
+    let bridge_title = "bridge turnaround (vehicle state received → command sent: iceoryx2 + \
+         controller + MAVLink codec)";
+    let mut sections: Vec<(&str, Pick, bool)> = vec![
+        (latency_title, |c| &c.latency_ns, false),
+        (
+            "controller compute (State read → command written)",
+            |c| &c.compute_ns,
+            false,
+        ),
+        (
+            "controller wake-up lateness (free: after its deadline; triggered, lockstep: State \
+             published → read)",
+            |c| &c.wake_late_ns,
+            false,
+        ),
+        ("controller period", |c| &c.period_ns, false),
     ];
-    for (title, pick) in sections {
+    if any_bridge {
+        sections.insert(1, (bridge_title, |c| &c.bridge_latency_ns, true));
+    }
+    for (title, pick, bridge_only) in sections {
         let _ = writeln!(s, "\n{title}");
         s.push_str(&header);
-        for c in &r.cases {
+        for c in r
+            .cases
+            .iter()
+            .filter(|c| !bridge_only || c.transport == "bridge")
+        {
             row(&mut s, &c.name, pick(c));
         }
         match title {
@@ -252,7 +345,11 @@ pub fn table(r: &BenchReport) -> String {
         );
     }
     if !r.ratios.is_empty() {
-        let _ = writeln!(s, "\nbaseline / iceoryx2, State → command latency");
+        let _ = writeln!(
+            s,
+            "\nbaseline / iceoryx2, State → command latency (bridge: the vehicle's round trip / \
+             the iceoryx2 plant's)"
+        );
         for x in &r.ratios {
             let _ = writeln!(
                 s,

@@ -60,6 +60,8 @@ pub struct BridgeOptions {
     pub duration_s: Option<f64>,
     /// How long to wait for the controller to appear.
     pub peer_timeout: Duration,
+    /// Put the latency histogram whole into the report (for `hil bench`).
+    pub export_histograms: bool,
 }
 
 #[derive(Debug, Error)]
@@ -99,6 +101,9 @@ pub struct BridgeReport {
     pub latency_ns: hil_common::histogram::LatencySummary,
     pub loop_allocations: Option<u64>,
     pub ended: String,
+    /// Every histogram whole (base64 V2), when asked for (`--histograms`): for `hil bench`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub histograms: Option<std::collections::BTreeMap<String, String>>,
 }
 
 /// Motor state of the bridge.
@@ -189,6 +194,7 @@ pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, Br
             latency_ns: Default::default(),
             loop_allocations: None,
             ended: String::new(),
+            histograms: None,
         },
         wire,
     };
@@ -198,6 +204,12 @@ pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, Br
     b.r.drops.too_long += b.oversized;
     b.r.foreign_datagrams = b.wire.foreign();
     b.r.latency_ns = b.latency.summary();
+    if opts.export_histograms {
+        b.r.histograms = Some(hil_common::report::histogram_map(&[(
+            "latency_ns",
+            &b.latency,
+        )]));
+    }
     Ok(b.r)
 }
 

@@ -10,10 +10,11 @@ use std::time::Duration;
 
 use hil_common::clock::monotonic_ns;
 use hil_common::flight_stats::FlightStats;
+use hil_common::histogram::{LatencyHistogram, LatencySummary};
 use hil_common::log_writer::spawn_writer;
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::reference::Reference;
-use hil_common::report::FlightSummary;
+use hil_common::report::{FlightSummary, histogram_map};
 use hil_common::runlog::{RunLogError, RunRow};
 use hil_common::shutdown::Shutdown;
 use hil_common::sync::SyncMode;
@@ -47,6 +48,8 @@ pub struct VehicleOptions {
     pub log: Option<LogOptions>,
     /// How long to wait for the bridge's first command, and for each one in lockstep.
     pub peer_timeout: Duration,
+    /// Put the round-trip histogram whole into the report (for `hil bench`).
+    pub export_histograms: bool,
 }
 
 #[derive(Debug, Error)]
@@ -79,7 +82,14 @@ pub struct VehicleReport {
     pub drops: DropCounts,
     pub foreign_datagrams: u64,
     pub log_rows: Option<u64>,
+    /// Lockstep: state sent → the command answering it received and decoded, ns (the whole
+    /// loop through the bridge and the controller, on this side of the wire). State 0, sent
+    /// until the bridge first answers, is not counted.
+    pub round_trip_ns: LatencySummary,
     pub ended: &'static str,
+    /// Every histogram whole (base64 V2), when asked for (`--histograms`): for `hil bench`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub histograms: Option<std::collections::BTreeMap<String, String>>,
 }
 
 struct Vehicle<'a> {
@@ -95,6 +105,9 @@ struct Vehicle<'a> {
     commands: u64,
     disarmed: u64,
     oversized: u64,
+    /// When the last state went onto the wire.
+    sent_ns: u64,
+    round_trip: LatencyHistogram,
 }
 
 pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, VehicleError> {
@@ -130,6 +143,8 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         commands: 0,
         disarmed: 0,
         oversized: 0,
+        sent_ns: 0,
+        round_trip: LatencyHistogram::new(),
     };
     let started = monotonic_ns();
     let ended = match opts.sync {
@@ -164,7 +179,11 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         },
         foreign_datagrams: v.wire.foreign(),
         log_rows,
+        round_trip_ns: v.round_trip.summary(),
         ended,
+        histograms: opts
+            .export_histograms
+            .then(|| histogram_map(&[("round_trip_ns", &v.round_trip)])),
     })
 }
 
@@ -197,6 +216,7 @@ impl Vehicle<'_> {
     fn send_state(&mut self) -> Result<(), VehicleError> {
         let (t, s, a) = (self.time_usec(), *self.plant.state(), self.accel_body_frd());
         self.codec.state(t, &s, a, &mut self.out);
+        self.sent_ns = monotonic_ns();
         self.wire.send(&self.out)?;
         Ok(())
     }
@@ -331,6 +351,7 @@ impl Vehicle<'_> {
             let Some(cmd) = self.wait_command(&wanted)? else {
                 return Ok("signal");
             };
+            self.round_trip.record(monotonic_ns() - self.sent_ns);
             last_frame = cmd.frame_count.or(last_frame);
             self.apply(&cmd);
             if self.record() {

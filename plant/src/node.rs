@@ -21,13 +21,13 @@ use hil_common::flight_stats::FlightStats;
 use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
+pub use hil_common::log_writer::LogOptions;
 use hil_common::log_writer::{RowSink, spawn_writer};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::reference::{RefSample, Reference};
 use hil_common::report::{FlightSummary, ProcessFigures, histogram_map};
 use hil_common::rt::{self, RtError, RtRequest};
-pub use hil_common::log_writer::LogOptions;
 use hil_common::runlog::{RunLogError, RunRow};
 use hil_common::shutdown::Shutdown;
 use hil_common::sync::SyncMode;
@@ -63,7 +63,6 @@ impl FromStr for FailsafeMode {
         }
     }
 }
-
 
 /// Everything the plant process is run with.
 #[derive(Debug, Clone)]

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::anyhow;
 use clap::Args;
-use hil_bench::case::matrix;
+use hil_bench::case::{matrix, with_bridge};
 use hil_bench::runner::RunOptions;
 use hil_bench::{BenchOptions, report};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -18,18 +18,21 @@ const BASELINES: [&str; 2] = ["udp", "uds"];
 
 /// Measure the latency and jitter of every controller step: plant and controller pinned to two
 /// cores as two processes, for each law × sync × wait, beside the same loops over UDP and Unix
-/// sockets and the floor (raw iceoryx2 round trip, bare timer loop).
+/// sockets and the floor (raw iceoryx2 round trip, bare timer loop); with `--bridge`, the round
+/// trip through `hil bridge` and `hil vehicle` (MAVLink over UDP) beside the iceoryx2 lockstep
+/// loop.
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:\n  \
     hil bench --quick\n  \
     hil bench --json bench.json --hgrm hgrm/ --plot bench.png\n  \
-    hil bench --laws lqr --syncs triggered --waits spin --duration 30 --rt-priority 80")]
+    hil bench --laws lqr --syncs triggered --waits spin --duration 30 --rt-priority 80\n  \
+    hil bench --bridge --laws lqr --syncs lockstep --waits spin,hybrid --baselines none --duration 100")]
 pub struct BenchArgs {
     /// Laws to measure (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = LAWS.map(String::from), value_parser = one_of(&LAWS))]
     pub laws: Vec<String>,
-    /// Sync modes to measure.
-    #[arg(long, value_delimiter = ',', default_values_t = SYNCS.map(String::from), value_parser = one_of(&SYNCS))]
+    /// Sync modes to measure (`lockstep` too if asked: flat out, as fast as the round trips go).
+    #[arg(long, value_delimiter = ',', default_values_t = SYNCS.map(String::from), value_parser = one_of(&["free", "triggered", "lockstep"]))]
     pub syncs: Vec<String>,
     /// Wait strategies to measure.
     #[arg(long, value_delimiter = ',', default_values_t = WAITS.map(String::from), value_parser = one_of(&WAITS))]
@@ -37,6 +40,16 @@ pub struct BenchArgs {
     /// Socket baselines of the first law (`none` for none).
     #[arg(long, value_delimiter = ',', default_values_t = BASELINES.map(String::from), value_parser = one_of(&["udp", "uds", "none"]))]
     pub baselines: Vec<String>,
+    /// Add the bridge rows: for the first law and each wait, `LAW/lockstep/WAIT/bridge`, the
+    /// plant replaced by `hil bridge` + `hil vehicle` with MAVLink over UDP on 127.0.0.1
+    /// (controller → bridge → UDP → vehicle → UDP → bridge → controller), each right after the
+    /// same loop on iceoryx2 alone (`LAW/lockstep/WAIT/iceoryx2`, added if not in the matrix).
+    #[arg(long)]
+    pub bridge: bool,
+    /// `BRIDGE,VEHICLE` CPUs of the bridge rows (default: both on the plant's CPU; the
+    /// controller keeps its own).
+    #[arg(long, value_name = "B,V", value_parser = bridge_cpus)]
+    pub bridge_cpus: Option<(usize, usize)>,
     /// Loop rate of both processes (Hz).
     #[arg(long, default_value_t = 1000.0, value_name = "HZ", value_parser = rate)]
     pub rate: f64,
@@ -82,6 +95,11 @@ fn one_of(allowed: &'static [&'static str]) -> impl Fn(&str) -> Result<String, S
     }
 }
 
+fn bridge_cpus(s: &str) -> Result<(usize, usize), String> {
+    super::run::cpus(s)
+        .map_err(|_| format!("`{s}` is not `BRIDGE,VEHICLE` (two CPU numbers, e.g. 0,0)"))
+}
+
 fn rate(s: &str) -> Result<f64, String> {
     let v: f64 = s
         .parse()
@@ -104,7 +122,12 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         .filter(|b| *b != "none")
         .cloned()
         .collect();
-    let cases = matrix(&args.laws, &args.syncs, &args.waits, &baselines);
+    let mut cases = matrix(&args.laws, &args.syncs, &args.waits, &baselines);
+    if args.bridge
+        && let Some(law) = args.laws.first()
+    {
+        cases = with_bridge(cases, law, &args.waits);
+    }
     let exe = std::env::current_exe().map_err(runtime)?;
     let opts = BenchOptions {
         run: RunOptions {
@@ -112,6 +135,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             rate_hz: args.rate,
             duration_s: duration,
             cpus: args.cpus,
+            bridge_cpus: args.bridge_cpus.unwrap_or((args.cpus.0, args.cpus.0)),
             rt_priority: args.rt_priority,
             cpu_dma_latency: args.cpu_dma_latency,
             prefix: args.iox2_prefix.clone(),

@@ -112,6 +112,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
         origin: args.origin,
         duration_s: Some(flight.timing.duration_s),
         peer_timeout: args.run.peer_timeout(),
+        export_histograms: args.run.histograms,
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = node::run(&opts, &shutdown).map_err(|e| match e {
@@ -180,6 +181,7 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
             decimate: args.decimate,
         }),
         peer_timeout: args.run.peer_timeout(),
+        export_histograms: args.run.histograms,
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {

@@ -1,0 +1,433 @@
+//! `hil bridge` as a real process between `hil controller` and a vehicle over a real wire: our own
+//! `hil vehicle` (the whole rig on one machine) and an independent ArduPilot JSON physics backend
+//! in Python; a paused vehicle and a killed controller.
+//!
+//! Every test has its own iceoryx2 domain and its own UDP port, so the tests run in parallel.
+
+use std::net::UdpSocket;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use hil_common::runlog::{RunRow, read_file};
+use serde_json::Value;
+
+mod common;
+use common::*;
+
+/// A UDP port nobody uses right now (the OS picks it; the peer binds it a moment later).
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Kills the children still running when a test fails, so nothing outlives it.
+struct Children(Vec<Child>);
+
+impl Children {
+    fn take(&mut self, i: usize) -> Child {
+        let c = self.0.remove(i);
+        self.0.insert(i, dummy());
+        c
+    }
+}
+
+/// A finished child standing in for one taken out of [`Children`].
+fn dummy() -> Child {
+    let mut c = Command::new("true").spawn().unwrap();
+    let _ = c.wait();
+    c
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            if c.try_wait().ok().flatten().is_none() {
+                kill9(c);
+            }
+        }
+    }
+}
+
+fn sim_log(dir: &Path, name: &str, args: &[&str]) -> Vec<RunRow> {
+    let out = dir.join(name);
+    let o = Command::new(HIL)
+        .arg("sim")
+        .args(args)
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    read_file(&out).unwrap()
+}
+
+fn max_position_difference(a: &[RunRow], b: &[RunRow]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| {
+            assert_eq!(p.t, q.t);
+            (0..3)
+                .map(|i| (p.state[i] - q.state[i]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+fn refs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
+/// Controller, bridge and vehicle in lockstep over UDP loopback: the vehicle's report, the
+/// bridge's, and the vehicle's run log.
+fn rig(
+    d: &Domain,
+    dir: &Path,
+    flight: &[&str],
+    vehicle_extra: &[&str],
+) -> (Value, Value, Vec<RunRow>) {
+    let port = free_port();
+    let log = dir.join("rig.csv");
+    let listen = format!("udp-listen://127.0.0.1:{port}");
+    let to = format!("udp://127.0.0.1:{port}");
+    let with = |extra: &[&str]| {
+        let mut a = flight.to_vec();
+        a.extend(["--sync", "lockstep", "--json"]);
+        a.extend(extra);
+        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let mut vargs = with(&["--link", &listen, "--out", log.to_str().unwrap()]);
+    vargs.extend(vehicle_extra.iter().map(|s| s.to_string()));
+    let mut kids = Children(vec![d.spawn("vehicle", &refs(&vargs))]);
+    // These tests are about the flight: a command timeout far above any stall the loaded test
+    // machine has, so that no failsafe (tested on its own below) cuts into it.
+    let bridge = with(&["--link", &to, "--cmd-timeout", "5s"]);
+    kids.0.push(d.spawn("bridge", &refs(&bridge)));
+    kids.0.push(d.spawn("controller", &refs(&with(&[]))));
+    let v = json_of(&kids.take(0).wait_with_output().unwrap(), "hil vehicle");
+    let b = json_of(&kids.take(1).wait_with_output().unwrap(), "hil bridge");
+    let c = json_of(&kids.take(2).wait_with_output().unwrap(), "hil controller");
+    assert_eq!(c["processes"]["controller"]["rejected_samples"], 0);
+    (v, b, read_file(&log).unwrap())
+}
+
+#[test]
+fn the_full_rig_in_lockstep_over_mavlink_flies_the_paper_for_lqr_and_fl() {
+    let dir = tempfile::tempdir().unwrap();
+    for law in ["lqr", "fl"] {
+        let flight = ["--law", law, "--duration", "30"];
+        let d = Domain::new();
+        let (v, b, rows) = rig(&d, dir.path(), &flight, &[]);
+        assert_eq!(v["stable"], true, "{law}: {v}");
+        assert_eq!(v["ended"], "completed");
+        let final_error = v["final_position_error_m"].as_f64().unwrap();
+        assert!(final_error < 0.02, "{law}: final error {final_error} m");
+        // One command per state, none lost, nothing dropped on either side.
+        assert_eq!(v["steps"], 30_000);
+        assert_eq!(v["commands"], 30_001);
+        assert_eq!(v["disarmed_commands"], 0);
+        assert_eq!(b["states"], 30_001);
+        assert_eq!(b["commands"], 30_001);
+        assert_eq!(b["failsafe_entries"], 0);
+        for side in [&v, &b] {
+            let drops = &side["drops"];
+            for k in [
+                "malformed",
+                "bad_crc",
+                "other_system",
+                "bad_value",
+                "stale_time",
+            ] {
+                assert_eq!(drops[k], 0, "{law}: {k} in {side}");
+            }
+        }
+        // The same flight as `hil sim`, up to the wire's quantization (positions in 1e-7 deg
+        // ≈ 1.1 cm north, 0.75 cm east; velocities in cm/s), which the loop feeds back.
+        let sim = sim_log(dir.path(), "sim.csv", &flight);
+        assert_eq!(rows.len(), sim.len());
+        let diff = max_position_difference(&rows, &sim);
+        assert!(diff < 0.03, "{law}: rig and sim differ by {diff} m");
+        assert!(
+            diff > 0.0,
+            "{law}: the wire quantizes; a zero difference means no wire"
+        );
+        assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+    }
+}
+
+#[test]
+fn the_full_rig_flies_as_well_on_odometry_as_on_hil_state_quaternion() {
+    let dir = tempfile::tempdir().unwrap();
+    let flight = ["--law", "fl", "--duration", "12"];
+    let d = Domain::new();
+    let (v, _b, rows) = rig(&d, dir.path(), &flight, &["--odometry"]);
+    // (12 s end while the reference still moves: `stable` needs the settled end of 30 s.)
+    assert_eq!(v["ended"], "completed", "{v}");
+    // ODOMETRY carries positions and velocities as f32 metres: far finer than lat/lon.
+    let sim = sim_log(dir.path(), "sim.csv", &flight);
+    let diff = max_position_difference(&rows, &sim);
+    assert!(diff < 1e-4, "rig and sim differ by {diff} m");
+}
+
+fn python_peer(script: &str, args: &[&str]) -> Child {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/peers")
+        .join(script);
+    Command::new("python3")
+        .arg(path)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python3 runs the peer")
+}
+
+#[test]
+fn an_independent_ardupilot_json_backend_flies_with_our_controller_and_every_value_matches() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Domain::new();
+    let port = free_port();
+    let (peer_log, ctl_log) = (dir.path().join("peer.jsonl"), dir.path().join("ctl.csv"));
+    let listen = format!("127.0.0.1:{port}");
+    let mut kids = Children(vec![python_peer(
+        "ardupilot_json_physics.py",
+        &[
+            "--listen",
+            &listen,
+            "--steps",
+            "30000",
+            "--log",
+            peer_log.to_str().unwrap(),
+        ],
+    )]);
+    let flight = ["--law", "lqr", "--duration", "30", "--sync", "lockstep"];
+    let link = format!("udp://{listen}");
+    let mut bargs = flight.to_vec();
+    bargs.extend(["--link", &link, "--protocol", "ardupilot-json", "--json"]);
+    bargs.extend(["--cmd-timeout", "5s"]);
+    kids.0.push(d.spawn("bridge", &bargs));
+    let mut cargs = flight.to_vec();
+    cargs.extend(["--out", ctl_log.to_str().unwrap(), "--json"]);
+    kids.0.push(d.spawn("controller", &cargs));
+    let b = json_of(&kids.take(1).wait_with_output().unwrap(), "hil bridge");
+    json_of(&kids.take(2).wait_with_output().unwrap(), "hil controller");
+    let peer = kids.take(0).wait_with_output().unwrap();
+    assert!(
+        peer.status.success(),
+        "{}",
+        String::from_utf8_lossy(&peer.stderr)
+    );
+
+    assert_eq!(b["states"], 30_000);
+    assert_eq!(b["failsafe_entries"], 0);
+    let seen = read_file(&ctl_log).unwrap();
+    let sent: Vec<Value> = std::fs::read_to_string(&peer_log)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(seen.len(), 30_000);
+    assert_eq!(sent.len(), 30_000);
+    let omega_max = hil_plant::Params::default().omega_max;
+    let mut worst_pwm = 0.0f64;
+    for (k, (s, p)) in seen.iter().zip(&sent).enumerate() {
+        // JSON carries full doubles: the state the controller saw is the one sent, to the
+        // rounding of one NED ↔ model sign flip (exact) and the attitude conversion.
+        // The bridge keeps time in whole microseconds, as MAVLink does.
+        let t = p["timestamp"].as_f64().unwrap();
+        assert!((s.t - t).abs() < 1e-9, "row {k}: t {} vs {t}", s.t);
+        for i in 0..12 {
+            let x = p["state_sent"][i].as_f64().unwrap();
+            assert!(
+                (s.state[i] - x).abs() <= 1e-12,
+                "row {k}, state {i}: {} vs {x}",
+                s.state[i]
+            );
+        }
+        // The servo packet answering state k is the one the peer stepped with after it.
+        if let Some(next) = sent.get(k + 1) {
+            for i in 0..4 {
+                let pwm = next["pwm"][i].as_f64().unwrap();
+                let exact = 1000.0 + 1000.0 * s.w[i] / omega_max;
+                worst_pwm = worst_pwm.max((pwm - exact).abs());
+            }
+        }
+    }
+    // Whole microseconds: rounding to the nearest is at most half a step off.
+    assert!(worst_pwm <= 0.5 + 1e-9, "pwm off by {worst_pwm} us");
+    // It flew: the PWM quantization (Ω_max/1000) costs about a centimetre of height.
+    let last = seen.last().unwrap();
+    let err = ((last.state[0] - last.reference[0]).powi(2)
+        + (last.state[1] - last.reference[1]).powi(2)
+        + (last.state[2] - last.reference[2]).powi(2))
+    .sqrt();
+    assert!(err < 0.02, "final error {err} m");
+}
+
+/// Waits until `needle` occurs `n` times in the watched output.
+fn wait_for_count(buf: &std::sync::Mutex<String>, needle: &str, n: usize, limit: Duration) -> bool {
+    let start = std::time::Instant::now();
+    while start.elapsed() < limit {
+        if buf.lock().unwrap().matches(needle).count() >= n {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}
+
+fn signal(child: &Child, sig: i32) {
+    unsafe {
+        libc::kill(child.id() as i32, sig);
+    }
+}
+
+#[test]
+fn a_paused_vehicle_makes_the_state_invalid_and_the_motors_off_and_a_resumed_one_flies_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Domain::new();
+    let port = free_port();
+    let log = dir.path().join("rig.csv");
+    // Free: the vehicle flies in real time, so there is a flight going on to pause.
+    let flight = ["--law", "fl", "--duration", "8", "--sync", "free", "--json"];
+    let (listen, to) = (
+        format!("udp-listen://127.0.0.1:{port}"),
+        format!("udp://127.0.0.1:{port}"),
+    );
+    let mut vargs = flight.to_vec();
+    vargs.extend(["--link", &listen, "--out", log.to_str().unwrap()]);
+    let mut kids = Children(vec![d.spawn("vehicle", &vargs)]);
+    let mut bargs = flight.to_vec();
+    // A command timeout above this loaded machine's scheduling hiccups (the free default, 3
+    // periods, is shorter), so that the pause is the only failsafe.
+    bargs.extend([
+        "--link",
+        &to,
+        "--state-timeout",
+        "50ms",
+        "--cmd-timeout",
+        "50ms",
+    ]);
+    kids.0.push(d.spawn("bridge", &bargs));
+    let bridge_err = watch(&mut kids.0[1]);
+    kids.0.push(d.spawn("controller", &flight));
+    assert!(wait_for_text(
+        &bridge_err,
+        "over udp",
+        Duration::from_secs(20)
+    ));
+    std::thread::sleep(Duration::from_secs(2));
+    signal(&kids.0[0], libc::SIGSTOP);
+    assert!(
+        wait_for_text(&bridge_err, "no vehicle state", Duration::from_secs(10)),
+        "the bridge did not notice the pause"
+    );
+    signal(&kids.0[0], libc::SIGCONT);
+    let v = json_of(&kids.take(0).wait_with_output().unwrap(), "hil vehicle");
+    let b = json_of(&kids.take(1).wait_with_output().unwrap(), "hil bridge");
+    let c = json_of(&kids.take(2).wait_with_output().unwrap(), "hil controller");
+    assert_eq!(b["state_timeouts"], 1, "{b}");
+    assert_eq!(b["failsafe_entries"], 1, "{b}");
+    assert_eq!(b["rearms"], 1, "{b}");
+    // The State published invalid reached the controller, which refused to control on it.
+    assert!(
+        c["processes"]["controller"]["stale_states"]
+            .as_u64()
+            .unwrap()
+            >= 1,
+        "{c}"
+    );
+    // The motors-off command reached the vehicle when it woke, then the controller's again.
+    motors_went_off_in_flight_and_came_back(&read_file(&log).unwrap());
+    // A few milliseconds without thrust and the flight goes on (8 s end mid-trajectory, so
+    // `stable`, which needs the settled end, does not apply).
+    assert_eq!(v["ended"], "completed", "{v}");
+    assert!(v["max_position_error_m"].as_f64().unwrap() < 0.05, "{v}");
+}
+
+#[test]
+fn a_killed_controller_turns_the_motors_off_and_a_restarted_one_rearms_the_bridge() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Domain::new();
+    let port = free_port();
+    let log = dir.path().join("rig.csv");
+    let flight = [
+        "--law",
+        "fl",
+        "--duration",
+        "12",
+        "--sync",
+        "free",
+        "--json",
+    ];
+    let (listen, to) = (
+        format!("udp-listen://127.0.0.1:{port}"),
+        format!("udp://127.0.0.1:{port}"),
+    );
+    let mut vargs = flight.to_vec();
+    vargs.extend(["--link", &listen, "--out", log.to_str().unwrap()]);
+    let mut kids = Children(vec![d.spawn("vehicle", &vargs)]);
+    let mut bargs = flight.to_vec();
+    bargs.extend(["--link", &to, "--cmd-timeout", "100ms"]);
+    kids.0.push(d.spawn("bridge", &bargs));
+    let bridge_err = watch(&mut kids.0[1]);
+    let mut first = d.spawn("controller", &flight);
+    std::thread::sleep(Duration::from_secs(3));
+    // A machine loaded by the rest of the test suite may stall a live controller past the
+    // timeout too: count the failsafes before the kill.
+    let before = bridge_err.lock().unwrap().matches("FAILSAFE").count();
+    kill9(&mut first);
+    assert!(
+        wait_for_count(&bridge_err, "FAILSAFE", before + 1, Duration::from_secs(10)),
+        "the bridge did not notice the controller's death"
+    );
+    let rearms_before = bridge_err.lock().unwrap().matches("re-armed").count();
+    kids.0.push(d.spawn("controller", &flight));
+    assert!(
+        wait_for_count(
+            &bridge_err,
+            "re-armed",
+            rearms_before + 1,
+            Duration::from_secs(20)
+        ),
+        "the restarted controller did not re-arm the bridge"
+    );
+    let v = json_of(&kids.take(0).wait_with_output().unwrap(), "hil vehicle");
+    let b = json_of(&kids.take(1).wait_with_output().unwrap(), "hil bridge");
+    json_of(
+        &kids.take(2).wait_with_output().unwrap(),
+        "restarted hil controller",
+    );
+    // Every failsafe (the kill's, and any stall of the loaded machine's) ended in a re-arm.
+    let entries = b["failsafe_entries"].as_u64().unwrap();
+    assert!(entries > before as u64, "{b}");
+    assert_eq!(b["rearms"], entries, "{b}");
+    assert!(v["disarmed_commands"].as_u64().unwrap() >= 1, "{v}");
+    motors_went_off_in_flight_and_came_back(&read_file(&log).unwrap());
+}
+
+/// In the vehicle's log: the rotors turning, then stopped (a failsafe, not the disarmed start),
+/// then turning again.
+fn motors_went_off_in_flight_and_came_back(rows: &[RunRow]) {
+    let turning = |r: &RunRow| r.w.iter().all(|w| *w > 100.0);
+    let flying = rows
+        .iter()
+        .position(turning)
+        .expect("the rotors never turned");
+    let off = flying
+        + rows[flying..]
+            .iter()
+            .position(|r| r.w == [0.0; 4])
+            .expect("the motors never went off in flight");
+    assert!(
+        rows[off..].iter().any(turning),
+        "the motors never came back"
+    );
+    assert!(
+        turning(rows.last().unwrap()),
+        "the flight did not end with the rotors turning"
+    );
+}
