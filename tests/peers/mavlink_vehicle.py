@@ -9,8 +9,10 @@ never by our Rust code.
 * Link: `--listen HOST:PORT` (UDP; port 0 picks a free one) answers to the address the bridge's
   datagrams come from, so nothing is sent before the bridge's first datagram (its HEARTBEAT).
   `--pty` opens a pseudo-terminal pair (raw mode) and reads and writes its master side; the bridge
-  opens the slave as a serial port (`serial:///dev/pts/N?baud=921600`). The first line on stdout
-  is the link's address (`HOST:PORT` or the slave's path), flushed at once.
+  opens the slave as a serial port (`serial:///dev/pts/N?baud=921600`); state 0 goes out from the
+  start and waits in the tty queue (a frame is never cut: a new one is written only when the
+  previous ones are out). The first line on stdout is the link's address (`HOST:PORT` or the
+  slave's path), flushed at once.
 * Lockstep (PX4's): HIL_STATE_QUATERNION (#115) at time_usec 0, sent again every 20 ms until it
   is answered (the bridge may start later), then one HIL_ACTUATOR_CONTROLS (#93) per state: the
   one whose time_usec equals the last state's answers it. Its controls[0..4] times omega_max are
@@ -51,6 +53,7 @@ command (the ending is told in "ended").
 """
 
 import argparse
+import importlib.metadata
 import json
 import math
 import os
@@ -65,6 +68,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.dont_write_bytecode = True  # no __pycache__ left in the source tree by a test run
 import ardupilot_json_physics as phys  # noqa: E402
 
 EARTH_RADIUS_M = 6_378_137.0
@@ -367,7 +371,7 @@ class Vehicle:
     def summary(self, ended, started):
         return {
             "peer": "mavlink_vehicle.py",
-            "pymavlink": getattr(mavlink2, "WIRE_PROTOCOL_VERSION", "2.0"),
+            "pymavlink": importlib.metadata.version("pymavlink"),
             "link": self.link.address(),
             "steps": self.steps,
             "ended": ended,
