@@ -67,15 +67,21 @@ impl Default for Config {
 
 #[derive(Debug, Error)]
 pub enum ConfigLoadError {
-    #[error("cannot read the configuration file {path}: {source}")]
+    #[error("--config {path}: cannot read the configuration file: {source}")]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path} is larger than {MAX_CONFIG_BYTES} bytes")]
+    #[error("--config {path} is larger than {MAX_CONFIG_BYTES} bytes")]
     TooLarge { path: PathBuf },
-    #[error("{path}: {message}")]
-    Parse { path: PathBuf, message: String },
+    /// Not TOML, or not our keys; `key` is the dotted path of the key at fault (`dlqr.z.q[1]`)
+    /// when there is one.
+    #[error("{path}: {}{message}", key.as_ref().map(|k| format!("`{k}`: ")).unwrap_or_default())]
+    Parse {
+        path: PathBuf,
+        key: Option<String>,
+        message: String,
+    },
     #[error("{path}: {source}")]
     Invalid { path: PathBuf, source: InvalidValue },
 }
@@ -110,6 +116,7 @@ impl Config {
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigLoadError> {
         let file: ConfigFile = toml::from_str(text).map_err(|e| ConfigLoadError::Parse {
             path: path.to_owned(),
+            key: e.span().and_then(|span| key_at(text, span.start)),
             message: e.to_string().trim_end().to_owned(),
         })?;
         Self::from_file(file).map_err(|source| ConfigLoadError::Invalid {
@@ -138,6 +145,47 @@ impl Config {
     }
 }
 
+/// The dotted path (`dlqr.z.q[1]`) of the key, or of the innermost value, at byte `at` of a
+/// document that is valid TOML: serde's errors carry only the span, and a key alone (`q`, `r`)
+/// does not say which table it is in.
+fn key_at(text: &str, at: usize) -> Option<String> {
+    use toml::de::{DeTable, DeValue};
+
+    fn find(value: &DeValue<'_>, at: usize, path: &mut String) -> bool {
+        match value {
+            DeValue::Table(table) => table.iter().any(|(key, v)| {
+                let len = path.len();
+                if !path.is_empty() {
+                    path.push('.');
+                }
+                path.push_str(key.get_ref());
+                let found = key.span().contains(&at)
+                    || find(v.get_ref(), at, path)
+                    || v.span().contains(&at);
+                if !found {
+                    path.truncate(len);
+                }
+                found
+            }),
+            DeValue::Array(items) => items.iter().enumerate().any(|(i, v)| {
+                let len = path.len();
+                path.push_str(&format!("[{i}]"));
+                let found = find(v.get_ref(), at, path) || v.span().contains(&at);
+                if !found {
+                    path.truncate(len);
+                }
+                found
+            }),
+            _ => false,
+        }
+    }
+
+    let doc = DeTable::parse(text).ok()?;
+    let mut path = String::new();
+    let found = find(&DeValue::Table(doc.into_inner()), at, &mut path);
+    (found && !path.is_empty()).then_some(path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -159,6 +207,31 @@ mod tests {
         assert_eq!(c.params.m, 1.5);
         assert_eq!(c.params.j_tp, 6e-5);
         assert_eq!(c.disturbance.mass_scale, 1.1);
+    }
+
+    #[test]
+    fn a_parse_error_names_the_dotted_key() {
+        for (text, key) in [
+            ("[plant]\nm = \"heavy\"\n", "`plant.m`"),
+            ("[plant]\nbogus = 1\n", "`plant.bogus`"),
+            ("[dlqr.z]\nq = [1.0]\n", "`dlqr.z.q`"),
+            ("[dlqr.psi]\nq = [1.0, \"a\"]\n", "`dlqr.psi.q[1]`"),
+            ("[dlqr]\nx_theta = { r = \"a\" }\n", "`dlqr.x_theta.r`"),
+            ("[bogus]\n", "`bogus`"),
+            ("plant = 3\n", "`plant`"),
+            ("[fl]\ndesign = 3\n", "`fl.design`"),
+            (
+                "[disturbance]\nforce = [1.0, 0, 0, 0]\n",
+                "`disturbance.force`",
+            ),
+            ("[lqr]\nr = [1, 1, 1, 1, 1]\n", "`lqr.r`"),
+        ] {
+            let err = parse(text).unwrap_err();
+            assert!(err.contains(key), "{text:?}: `{err}` does not name {key}");
+        }
+        // Not TOML: no key, the line.
+        let err = parse("[plant\n").unwrap_err();
+        assert!(err.contains("line 1"), "{err}");
     }
 
     #[test]

@@ -50,7 +50,9 @@ fn positive(key: String, v: f64) -> Result<(), ConfigError> {
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LqrConfig {
+    #[serde(default, deserialize_with = "hil_plant::params::exact_array")]
     pub q: Option<[f64; 12]>,
+    #[serde(default, deserialize_with = "hil_plant::params::exact_array")]
     pub r: Option<[f64; 4]>,
 }
 
@@ -78,6 +80,7 @@ macro_rules! subsystem_weights {
         #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
         #[serde(deny_unknown_fields)]
         pub struct $name {
+            #[serde(default, deserialize_with = "hil_plant::params::exact_array")]
             pub q: Option<[f64; $n]>,
             pub r: Option<f64>,
         }
@@ -125,7 +128,7 @@ impl DlqrConfig {
 
 /// How the feedback-linearization gains are chosen.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[serde(try_from = "String")]
 pub enum FlDesign {
     /// Table II as printed (or `attitude_gains` / `position_gains`).
     #[default]
@@ -135,16 +138,35 @@ pub enum FlDesign {
     Lqr,
 }
 
+/// Read as a string, so that a number or a table is told "expected a string" rather than
+/// serde's "wanted string or table" of an enum.
+impl TryFrom<String> for FlDesign {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        match s.as_str() {
+            "table" => Ok(FlDesign::Table),
+            "lqr" => Ok(FlDesign::Lqr),
+            _ => Err(format!(
+                "unknown design {s:?}, expected \"table\" or \"lqr\""
+            )),
+        }
+    }
+}
+
 /// `[fl]`.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FlConfig {
     #[serde(default)]
     pub design: FlDesign,
+    #[serde(default, deserialize_with = "hil_plant::params::exact_array")]
     pub attitude_gains: Option<[f64; 2]>,
+    #[serde(default, deserialize_with = "hil_plant::params::exact_array")]
     pub position_gains: Option<[f64; 2]>,
+    #[serde(default, deserialize_with = "hil_plant::params::exact_array")]
     pub attitude_q: Option<[f64; 2]>,
     pub attitude_r: Option<f64>,
+    #[serde(default, deserialize_with = "hil_plant::params::exact_array")]
     pub position_q: Option<[f64; 2]>,
     pub position_r: Option<f64>,
 }

@@ -57,9 +57,11 @@ impl Disturbance {
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DisturbanceConfig {
+    #[serde(default, deserialize_with = "crate::params::exact_array")]
     pub force: Option<[f64; 3]>,
     pub force_t0: Option<f64>,
     pub mass_scale: Option<f64>,
+    #[serde(default, deserialize_with = "crate::params::exact_array")]
     pub inertia_scale: Option<[f64; 3]>,
 }
 

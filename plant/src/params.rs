@@ -125,6 +125,20 @@ pub fn check_non_negative(key: &str, value: f64) -> Result<(), ParamError> {
     }
 }
 
+/// `#[serde(default, deserialize_with = "exact_array")]` on an `Option<[f64; N]>` key: exactly N
+/// numbers. serde's own `[f64; N]` takes the first N of a longer TOML array and drops the rest
+/// without a word.
+pub fn exact_array<'de, D, const N: usize>(d: D) -> Result<Option<[f64; N]>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+{
+    let v = Vec::<f64>::deserialize(d)?;
+    let n = v.len();
+    <[f64; N]>::try_from(v).map(Some).map_err(|_| {
+        serde::de::Error::invalid_length(n, &format!("an array of length {N}").as_str())
+    })
+}
+
 /// The `[plant]` table of a configuration file. Every key is optional and defaults to Table I;
 /// `omega_max` defaults to the ERRATA 35 value for the configured m, g and b.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]

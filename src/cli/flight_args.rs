@@ -56,7 +56,7 @@ pub struct FlightArgs {
         long,
         default_value_t = 30.0,
         value_name = "S",
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     pub duration: f64,
     /// Plant integration rate (Hz); the RK4 step is its inverse.
@@ -64,7 +64,7 @@ pub struct FlightArgs {
         long,
         default_value_t = 1000.0,
         value_name = "HZ",
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     pub plant_rate: f64,
     /// Control rate (Hz); must divide the plant rate (zero-order hold in between).
@@ -72,7 +72,7 @@ pub struct FlightArgs {
         long,
         default_value_t = 1000.0,
         value_name = "HZ",
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     pub control_rate: f64,
     /// TOML file overriding Table I, the disturbances, the weights and the gains.

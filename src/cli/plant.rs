@@ -41,16 +41,16 @@ pub struct PlantArgs {
     pub realtime: bool,
     /// No fresh RotorCommand for this long (s): failsafe (free, triggered) or an error
     /// (lockstep). Default: 3 control periods; 2 s in lockstep.
-    #[arg(long, value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
+    #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub cmd_timeout: Option<f64>,
     /// What the rotors do in failsafe.
     #[arg(long, value_enum, default_value = "hold")]
     pub failsafe: FailsafeArg,
     /// Write the run log (the CSV of `hil sim`) here.
-    #[arg(long, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     /// Keep every Nth plant step in the log.
-    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
     pub decimate: u64,
     /// Print only the summary, as one JSON object.
     #[arg(long)]

@@ -16,7 +16,7 @@ pub struct PlotArgs {
     #[arg(value_name = "RUN.csv")]
     pub log: PathBuf,
     /// The PNG to write.
-    #[arg(long, value_name = "FILE.png")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
     pub out: PathBuf,
     /// Title over the figure (default: the log's file name).
     #[arg(long)]

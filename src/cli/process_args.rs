@@ -66,6 +66,18 @@ fn run_id(s: &str) -> Result<RunId, String> {
         .map_err(|e: hil_common::topics::BadRunId| e.to_string())
 }
 
+/// An absolute folder (iceoryx2 creates it when missing), not a file.
+pub fn iox2_root(s: &str) -> Result<String, String> {
+    let path = std::path::Path::new(s);
+    if !path.is_absolute() {
+        Err(format!("`{s}` is not an absolute path"))
+    } else if path.exists() && !path.is_dir() {
+        Err(format!("`{s}` is a file, not a folder"))
+    } else {
+        Ok(s.to_owned())
+    }
+}
+
 /// A positive, finite number of seconds.
 pub fn seconds(s: &str) -> Result<f64, String> {
     let v: f64 = s
@@ -88,7 +100,7 @@ pub struct RunArgs {
     #[arg(long, default_value = DEFAULT_PREFIX, value_name = "PREFIX")]
     pub iox2_prefix: String,
     /// iceoryx2 folder (default: iceoryx2's own, /tmp/iceoryx2).
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, value_name = "DIR", value_parser = iox2_root)]
     pub iox2_root: Option<String>,
     /// How the plant and the controller keep time with each other.
     #[arg(long, value_enum, default_value = "free")]
@@ -101,16 +113,16 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value = "iceoryx2")]
     pub transport: TransportArg,
     /// `--transport udp`: the plant's port on 127.0.0.1; the controller's is the next one.
-    #[arg(long, default_value_t = 47800, value_name = "PORT", value_parser = clap::value_parser!(u16).range(1..65535))]
+    #[arg(long, default_value_t = 47800, value_name = "PORT", value_parser = clap::value_parser!(u16).range(1..65535), allow_hyphen_values = true)]
     pub udp_port: u16,
     /// `--transport uds`: the folder of the two socket files (default: the temp folder).
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, value_name = "DIR", value_parser = super::existing_dir)]
     pub uds_dir: Option<std::path::PathBuf>,
     /// Put every histogram whole (HdrHistogram V2, base64) into the JSON report, for `hil bench`.
     #[arg(long, hide = true)]
     pub histograms: bool,
     /// How long to wait for the peer process to appear (s).
-    #[arg(long, default_value = "30", value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
+    #[arg(long, default_value = "30", value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub peer_timeout: f64,
 }
 
@@ -186,14 +198,14 @@ impl RunArgs {
 #[derive(Debug, Clone, Args)]
 pub struct RtArgs {
     /// Pin the loop to this CPU.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     pub cpu: Option<usize>,
     /// SCHED_FIFO at this priority (1-99).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99), allow_hyphen_values = true)]
     pub rt_priority: Option<i32>,
     /// Hold /dev/cpu_dma_latency open with this value (µs), as cyclictest does: 0 keeps the
     /// core out of deep idle states.
-    #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..))]
+    #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..), allow_hyphen_values = true)]
     pub cpu_dma_latency: Option<i32>,
     /// Do not lock the process's memory (mlockall is asked for by default).
     #[arg(long)]

@@ -20,16 +20,16 @@ pub struct SimArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
     /// Write the run log (CSV, one row per plant step) here.
-    #[arg(long, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     /// Keep every Nth plant step in the log and the plot.
-    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
     pub decimate: u64,
     /// Print only the summary, as one JSON object.
     #[arg(long)]
     pub json: bool,
     /// Draw the paper's figures of this flight into a PNG.
-    #[arg(long, value_name = "FILE.png")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
 }
 
