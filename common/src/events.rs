@@ -46,6 +46,14 @@ pub enum LoopEvent {
         what: &'static str,
         total: u64,
     },
+    /// Once a second of a real-time loop: its figures so far, so that a process killed with no
+    /// report still leaves them in its log (at most a second old).
+    Status {
+        steps: u64,
+        overruns: u64,
+        /// The plant's; the controller has no failsafe.
+        failsafe_entries: Option<u64>,
+    },
 }
 
 /// The loop's end of the ring.
@@ -181,5 +189,15 @@ fn log(role: &str, e: &LoopEvent) {
                 tracing::warn!("{role}: stale {what} ignored; {total} so far");
             }
         }
+        LoopEvent::Status {
+            steps,
+            overruns,
+            failsafe_entries,
+        } => match failsafe_entries {
+            Some(f) => tracing::info!(
+                "{role}: status: steps={steps} overruns={overruns} failsafe_entries={f}"
+            ),
+            None => tracing::info!("{role}: status: steps={steps} overruns={overruns}"),
+        },
     }
 }

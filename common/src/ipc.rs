@@ -430,6 +430,7 @@ pub fn join_domain(
     ipc: &IpcOptions,
 ) -> Result<(DomainGuard, Node<ipc::Service>), IpcError> {
     let config = ipc.config()?;
+    secure_root(role, &config);
     let cleaned = remove_stale_resources(&config)?;
     if cleaned.dead_nodes > 0 {
         tracing::info!(
@@ -441,6 +442,36 @@ pub fn join_domain(
     let guard = DomainGuard::new(&config);
     let node = open_node(&format!("hil-{role}-{run_id}"), &config)?;
     Ok((guard, node))
+}
+
+/// The domain's iceoryx2 folder, owner only (0700). iceoryx2 makes its files 0600 but its
+/// folders 0750 (umask 022): the group could list which services and nodes exist. A folder
+/// made here is 0700 from the start; one of ours found more open is closed; another user's is
+/// left alone (and iceoryx2 will then refuse or share it as the system allows).
+fn secure_root(role: &str, config: &Config) {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let root = std::path::PathBuf::from(config.global.root_path().to_string());
+    if !root.exists() {
+        if let Err(e) = std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(&root)
+        {
+            tracing::warn!("{role}: cannot create {}: {e}", root.display());
+        }
+        return;
+    }
+    let Ok(meta) = std::fs::metadata(&root) else {
+        return;
+    };
+    // Safety: geteuid has no preconditions.
+    let ours = meta.uid() == unsafe { libc::geteuid() };
+    if ours && meta.mode() & 0o077 != 0 {
+        match std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o700)) {
+            Ok(()) => tracing::info!("{role}: {} is now owner-only (0700)", root.display()),
+            Err(e) => tracing::warn!("{role}: cannot make {} owner-only: {e}", root.display()),
+        }
+    }
 }
 
 /// How long a leaving process waits for its peer to leave too, so that the last one out removes

@@ -2,8 +2,8 @@
 //! writes them out and flushes at least every [`FLUSH_EVERY`], so a killed plant loses at most
 //! that much of its log.
 //!
-//! The writer thread runs under `SCHED_IDLE`: it formats the CSV on whatever CPU time the loops
-//! leave, and never preempts a loop. A real-time loop (which sleeps most of its period) leaves
+//! The writer thread runs at nice 19: it formats the CSV on the CPU time the loops leave, and
+//! yields to them (a `SCHED_FIFO` loop it never preempts at all). A real-time loop (which sleeps most of its period) leaves
 //! plenty. A flat-out lockstep loop leaves none: there the writer waits until the ring is half
 //! full and then writes it out in one burst (so it interrupts the loop once per half ring, not
 //! every few milliseconds), and a loop that finds the ring full waits for room (losing no row)
@@ -77,7 +77,7 @@ impl RowSink {
 pub struct LogWriter {
     path: PathBuf,
     stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<Result<u64, RunLogError>>>,
+    handle: Option<JoinHandle<Result<Written, RunLogError>>>,
 }
 
 /// Creates `path` with its header now (so a bad path fails before the flight) and starts the
@@ -110,24 +110,33 @@ pub fn spawn_writer(
                 source,
             };
             let mut rows = 0u64;
+            let mut last_t = None;
             let mut last_flush = Instant::now();
+            let mut unflushed = false;
             loop {
                 let stopping = flag.load(Ordering::Acquire);
+                // Even in bursts, nothing waits longer than FLUSH_EVERY to reach the file, so a
+                // killed process loses at most that much of its log.
+                let due = last_flush.elapsed() >= FLUSH_EVERY;
                 if !stopping
+                    && !due
                     && batch_mode.load(Ordering::Acquire)
                     && consumer.slots() < capacity / 2
                 {
                     std::thread::sleep(Duration::from_millis(5));
                     continue;
                 }
-                let mut wrote = false;
                 while let Ok(row) = consumer.pop() {
                     write_row(&mut out, &row).map_err(err)?;
                     rows += 1;
-                    wrote = true;
+                    last_t = Some(row.t);
+                    unflushed = true;
                 }
-                if wrote && last_flush.elapsed() >= FLUSH_EVERY {
+                if unflushed && due {
                     out.flush().map_err(err)?;
+                    unflushed = false;
+                    last_flush = Instant::now();
+                } else if !unflushed && due {
                     last_flush = Instant::now();
                 }
                 if stopping {
@@ -136,7 +145,7 @@ pub fn spawn_writer(
                 std::thread::sleep(Duration::from_millis(5));
             }
             out.flush().map_err(err)?;
-            Ok(rows)
+            Ok(Written { rows, last_t })
         })
         .map_err(err)?;
     Ok((
@@ -155,23 +164,111 @@ pub fn spawn_writer(
     ))
 }
 
-/// SCHED_IDLE for the calling thread: it runs only on time no other thread wants. Any user may
-/// ask for it; if refused the thread simply keeps its normal priority.
+/// Nice 19 for the calling thread: the lowest share of the CPU a normal thread can have, so it
+/// yields to the loops, yet a share it always gets (under `SCHED_IDLE` a machine loaded with
+/// other work could starve it for long and a killed process would lose more of its log). Any
+/// user may lower a thread's priority; if refused it simply keeps its own.
 fn set_idle_priority() {
-    let param = libc::sched_param { sched_priority: 0 };
-    // Safety: sched_setscheduler on the calling thread (pid 0) with a valid parameter.
-    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
+    // Safety: gettid has no preconditions; setpriority on this thread's own id.
+    let rc = unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 19)
+    };
     if rc != 0 {
         tracing::debug!(
-            "run-log writer: SCHED_IDLE refused: {}",
+            "run-log writer: nice 19 refused: {}",
             std::io::Error::last_os_error()
         );
+    }
+}
+
+/// What the writer thread wrote.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Written {
+    rows: u64,
+    last_t: Option<f64>,
+}
+
+/// The companion of a run log that says how the run ended: `run.csv` → `run.csv.end.json`.
+/// A log without one was cut short by a kill (it holds every row up to the last flush).
+pub fn end_record_path(log: &Path) -> PathBuf {
+    let mut p = log.as_os_str().to_owned();
+    p.push(".end.json");
+    PathBuf::from(p)
+}
+
+/// How a run ended, written next to its log once the last row is on disk.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EndRecord {
+    /// `completed`, `signal`, `diverged`, ... (the process's `ended`), or `killed (signal N)`
+    /// when a supervisor writes it for a process that could not.
+    pub ended: String,
+    /// Rows in the log.
+    pub rows: u64,
+    /// Time of the last row (s).
+    pub last_t: Option<f64>,
+    /// Rows the loop could not hand to the writer (never expected).
+    pub dropped_rows: u64,
+    pub pid: u32,
+}
+
+impl EndRecord {
+    /// The record a supervisor writes for the log of a process killed by `signal`: the rows
+    /// that reached the file whole (a row cut by the kill is not counted).
+    pub fn of_killed(log: &Path, pid: u32, signal: i32) -> Result<Self, RunLogError> {
+        let bytes = std::fs::read(log).map_err(|source| RunLogError::Write {
+            path: log.to_owned(),
+            source,
+        })?;
+        let whole = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+        let lines: Vec<&[u8]> = bytes[..whole]
+            .split(|b| *b == b'\n')
+            .filter(|l| !l.is_empty())
+            .collect();
+        let last_t = lines
+            .iter()
+            .skip(1)
+            .next_back()
+            .and_then(|l| l.split(|b| *b == b',').next())
+            .and_then(|t| std::str::from_utf8(t).ok()?.parse().ok());
+        Ok(Self {
+            ended: format!("killed (signal {signal})"),
+            rows: lines.len().saturating_sub(1) as u64,
+            last_t,
+            dropped_rows: 0,
+            pid,
+        })
+    }
+
+    pub fn write(&self, log: &Path) -> Result<(), RunLogError> {
+        let path = end_record_path(log);
+        let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other);
+        text.and_then(|t| std::fs::write(&path, t + "\n"))
+            .map_err(|source| RunLogError::Write { path, source })
     }
 }
 
 impl LogWriter {
     /// Writes what is left, flushes, and returns the rows written.
     pub fn finish(mut self) -> Result<u64, RunLogError> {
+        self.join().map(|w| w.rows)
+    }
+
+    /// [`LogWriter::finish`], then the [`EndRecord`] saying the run ended as `ended`.
+    pub fn finish_with_end(mut self, ended: &str, dropped_rows: u64) -> Result<u64, RunLogError> {
+        let w = self.join()?;
+        EndRecord {
+            ended: ended.into(),
+            rows: w.rows,
+            last_t: w.last_t,
+            dropped_rows,
+            pid: std::process::id(),
+        }
+        .write(&self.path)?;
+        Ok(w.rows)
+    }
+
+    fn join(&mut self) -> Result<Written, RunLogError> {
         self.stop.store(true, Ordering::Release);
         match self.handle.take().map(JoinHandle::join) {
             Some(Ok(result)) => result,

@@ -312,7 +312,9 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
     drop(lp.rows.take());
     drop(lp);
     drop(grant);
-    let log_rows = writer.map(|w| w.finish()).transpose()?;
+    let log_rows = writer
+        .map(|w| w.finish_with_end(&process.ended, process.dropped_log_rows))
+        .transpose()?;
     Ok(ControllerReport {
         process,
         last_sim_time,
@@ -511,14 +513,35 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
     ) -> Result<(&'static str, Option<u64>), ControllerNodeError> {
         let stale_ns = self.opts.state_timeout.as_nanos() as u64;
         let mut answered: Option<(u64, u64)> = None;
+        // One status line a second.
+        let status_every = (self.opts.timing.control_rate_hz.round() as u64).max(1);
+        let mut ticks = 0u64;
         pacer.start();
         alloc_count::arm();
         loop {
             let now = pacer.wait().woke_ns;
+            ticks += 1;
+            if ticks.is_multiple_of(status_every) {
+                self.events.emit(LoopEvent::Status {
+                    steps: self.seq,
+                    overruns: pacer.stats().overruns,
+                    failsafe_entries: None,
+                });
+            }
             let mut newest: Option<StateMsg> = None;
             while let Some(s) = self.link.receive()? {
                 if self.c.admit(&s, &mut self.events) {
-                    newest = Some(s);
+                    // A superseded State is not answered; older than the timeout it is stale
+                    // like the newest would be (the States found on waking from a stall).
+                    if let Some(old) = newest.replace(s)
+                        && monotonic_ns().saturating_sub(old.publish_ns) > stale_ns
+                    {
+                        self.c.stale += 1;
+                        self.events.emit(LoopEvent::Stale {
+                            what: "State (too old)",
+                            total: self.c.stale,
+                        });
+                    }
                 }
             }
             if let Some(s) = newest {
@@ -526,6 +549,10 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
                 self.heard_from_plant(&s, read_ns);
                 if read_ns.saturating_sub(s.publish_ns) > stale_ns {
                     self.c.stale += 1;
+                    self.events.emit(LoopEvent::Stale {
+                        what: "State (too old)",
+                        total: self.c.stale,
+                    });
                 } else if answered != Some((s.session, s.seq)) {
                     self.answer(&s, read_ns)?;
                     answered = Some((s.session, s.seq));

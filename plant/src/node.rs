@@ -162,8 +162,18 @@ struct Counters {
 
 impl Counters {
     /// Refuses bad or stale commands; counts gaps in a controller session's sequence.
+    /// `awaited`: the States of this session a command may still answer (from the one applied
+    /// or awaited to the newest published); one answering any other is stale, and so is one
+    /// whose sequence number does not increase within its controller session (a replay). Both
+    /// are refused before the sequence bookkeeping, which they must not move.
     #[inline]
-    fn admit(&mut self, c: &RotorCommand, session: u64, events: &mut EventSink) -> bool {
+    fn admit(
+        &mut self,
+        c: &RotorCommand,
+        session: u64,
+        awaited: std::ops::Range<u64>,
+        events: &mut EventSink,
+    ) -> bool {
         if let Err(why) = c.check() {
             self.rejected += 1;
             events.emit(LoopEvent::Rejected {
@@ -181,14 +191,28 @@ impl Counters {
             });
             return false;
         }
+        if !awaited.contains(&c.state_seq) {
+            self.stale += 1;
+            events.emit(LoopEvent::Stale {
+                what: "RotorCommand (answering no State awaited)",
+                total: self.stale,
+            });
+            return false;
+        }
         if c.session != self.last_cmd_session {
             if self.last_cmd_seq.is_some() {
                 events.emit(LoopEvent::PeerRestarted { peer: "controller" });
             }
             self.last_cmd_session = c.session;
-        } else if let Some(last) = self.last_cmd_seq
-            && c.seq > last + 1
-        {
+        } else if let Some(last) = self.last_cmd_seq {
+            if c.seq <= last {
+                self.stale += 1;
+                events.emit(LoopEvent::Stale {
+                    what: "RotorCommand (replayed sequence number)",
+                    total: self.stale,
+                });
+                return false;
+            }
             self.dropped += c.seq - last - 1;
         }
         self.last_cmd_seq = Some(c.seq);
@@ -301,7 +325,9 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
 
     let dropped_rows = lp.rows.as_ref().map_or(0, RowSink::dropped) + lp.events.dropped();
     drop(lp.rows.take());
-    let log_rows = writer.map(|w| w.finish()).transpose()?;
+    let log_rows = writer
+        .map(|w| w.finish_with_end(ended, dropped_rows))
+        .transpose()?;
     let paced = opts.sync != SyncMode::Lockstep || opts.realtime;
     let ps = pacer.stats();
     let steps = lp.plant.steps();
@@ -517,7 +543,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 let (session, link, c, events) =
                     (self.session, &self.link, &mut self.c, &mut self.events);
                 let got = wait_for(link, self.opts.wait, timeout_ns, self.shutdown, |m| {
-                    c.admit(m, session, events) && m.state_seq == seq
+                    c.admit(m, session, seq..seq + 1, events) && m.state_seq == seq
                 })?;
                 match got {
                     Waited::Got(cmd) => {
@@ -573,12 +599,15 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         last_applied_state: u64,
     ) -> Result<Option<RotorCommand>, PlantNodeError> {
         let mut fresh: Option<RotorCommand> = None;
+        let awaited = last_applied_state..self.seq;
         while let Some(cmd) = self.link.receive()? {
-            if !self.c.admit(&cmd, self.session, &mut self.events) {
+            if !self
+                .c
+                .admit(&cmd, self.session, awaited.clone(), &mut self.events)
+            {
                 continue;
             }
-            let too_old = now.saturating_sub(cmd.publish_ns) > timeout_ns;
-            if cmd.state_seq < last_applied_state || too_old {
+            if now.saturating_sub(cmd.publish_ns) > timeout_ns {
                 self.c.stale += 1;
                 self.events.emit(LoopEvent::Stale {
                     what: "RotorCommand",
@@ -607,7 +636,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 WaitStrategy::Sleep,
                 ARMING_REPUBLISH.as_nanos() as u64,
                 self.shutdown,
-                |m| c.admit(m, session, events) && m.state_seq <= seq,
+                |m| c.admit(m, session, 0..seq + 1, events),
             )?;
             match got {
                 Waited::Got(cmd) => break cmd,
@@ -636,6 +665,8 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         let mut ended = "completed";
 
         let triggered = self.opts.sync == SyncMode::Triggered;
+        // One status line a second of simulated (here: wall) time.
+        let status_every = (self.opts.timing.plant_rate_hz.round() as u64).max(1);
         // Triggered: how long the plant waits in a tick for the answer to its State.
         let answer_budget = self.opts.timing.period_ns() / 2;
         pacer.start();
@@ -657,7 +688,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 let (session, link, c, events) =
                     (self.session, &self.link, &mut self.c, &mut self.events);
                 let got = wait_for(link, self.opts.wait, answer_budget, self.shutdown, |m| {
-                    c.admit(m, session, events) && m.state_seq == seq
+                    c.admit(m, session, last_applied_state..seq + 1, events) && m.state_seq == seq
                 })?;
                 if let Waited::Got(cmd) = got {
                     self.latency
@@ -720,9 +751,18 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             if k >= self.opts.timing.steps {
                 break;
             }
+            if k > 0 && k.is_multiple_of(status_every) {
+                self.events.emit(LoopEvent::Status {
+                    steps: k,
+                    overruns: pacer.stats().overruns,
+                    failsafe_entries: Some(self.c.failsafe_entries),
+                });
+            }
             self.plant.step();
             pacer.finish_step();
             if self.shutdown.requested() {
+                // The state the last step reached is logged too: the log ends where the body is.
+                self.record();
                 self.publish(fs | flags::END_OF_RUN)?;
                 ended = "signal";
                 break;

@@ -30,14 +30,14 @@ pub struct ControllerArgs {
     pub rt: RtArgs,
     /// A State older than this is stale (s): counted and not answered, and the plant is
     /// reported lost. Default: 3 control periods.
-    #[arg(long, value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
+    #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub state_timeout: Option<f64>,
     /// Write the controller's run log here: per answered State, the state as received, the
     /// reference, and the thrust/moments and rotor speeds commanded (the CSV of `hil sim`).
-    #[arg(long, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     /// Keep every Nth answered State in the log.
-    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
     pub decimate: u64,
     /// Print only the figures, as one JSON object.
     #[arg(long)]

@@ -3,6 +3,7 @@
 mod bench;
 mod bridge;
 mod controller;
+mod exe;
 mod flight_args;
 mod gains;
 mod plant;
@@ -11,6 +12,7 @@ mod process_args;
 mod report;
 mod run;
 mod sim;
+mod soak;
 
 use std::process::ExitCode;
 
@@ -35,6 +37,7 @@ enum Command {
     Controller(controller::ControllerArgs),
     Gains(gains::GainsArgs),
     Plot(plot::PlotArgs),
+    Soak(soak::SoakArgs),
 }
 
 pub fn run(cli: Cli) -> Result<(), Failure> {
@@ -48,6 +51,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Controller(args) => controller::run(args),
         Command::Gains(args) => gains::run(args),
         Command::Plot(args) => plot::run(args),
+        Command::Soak(args) => soak::run(args),
     }
 }
 
@@ -64,8 +68,67 @@ impl Failure {
             Failure::Input(e) => (e, 2),
             Failure::Runtime(e) => (e, 1),
         };
-        eprintln!("error: {err:#}");
+        eprintln!("error: {}", chain(&err));
         ExitCode::from(code)
+    }
+}
+
+/// The error and its causes, `: `-joined like anyhow's `{:#}`, less each cause that the text so
+/// far already ends with (an error whose message quotes its source, as `"{what}: {source}"`).
+fn chain(err: &anyhow::Error) -> String {
+    let mut text = err.to_string();
+    for cause in err.chain().skip(1) {
+        let cause = cause.to_string();
+        if !text.ends_with(&cause) {
+            text.push_str(": ");
+            text.push_str(&cause);
+        }
+    }
+    text
+}
+
+/// A value parser of a file the command writes: refused at once, rather than after the run,
+/// when its folder does not exist or it is a folder.
+pub fn output_file(s: &str) -> Result<std::path::PathBuf, String> {
+    let path = std::path::PathBuf::from(s);
+    if s.is_empty() {
+        return Err("an empty path".into());
+    }
+    if path.is_dir() {
+        return Err(format!("`{s}` is a folder, not a file"));
+    }
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() && !dir.is_dir() => Err(format!(
+            "the folder `{}` of `{s}` does not exist",
+            dir.display()
+        )),
+        _ => Ok(path),
+    }
+}
+
+/// A value parser of a folder the command writes into (and creates if need be): not a file.
+pub fn output_dir(s: &str) -> Result<std::path::PathBuf, String> {
+    let path = std::path::PathBuf::from(s);
+    if s.is_empty() {
+        Err("an empty path".into())
+    } else if path.exists() && !path.is_dir() {
+        Err(format!("`{s}` is a file, not a folder"))
+    } else {
+        Ok(path)
+    }
+}
+
+/// A value parser of a folder that must exist.
+pub fn existing_dir(s: &str) -> Result<std::path::PathBuf, String> {
+    let path = std::path::PathBuf::from(s);
+    if path.is_dir() {
+        Ok(path)
+    } else if s.is_empty() {
+        Err("an empty path".into())
+    } else if path.exists() {
+        Err(format!("`{s}` is a file, not a folder"))
+    } else {
+        Err(format!("the folder `{s}` does not exist"))
     }
 }
 
@@ -77,4 +140,21 @@ pub fn input(e: impl Into<anyhow::Error>) -> Failure {
 /// Marks an error as a failure while running.
 pub fn runtime(e: impl Into<anyhow::Error>) -> Failure {
     Failure::Runtime(e.into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cause_already_quoted_is_not_repeated() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        #[derive(Debug, thiserror::Error)]
+        #[error("cannot read x: {source}")]
+        struct Quoting {
+            source: std::io::Error,
+        }
+        let err = anyhow::Error::new(Quoting { source: io }).context("--config x");
+        assert_eq!(chain(&err), "--config x: cannot read x: gone");
+    }
 }

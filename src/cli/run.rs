@@ -2,6 +2,7 @@
 
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, Read};
+use std::os::unix::process::ExitStatusExt;
 use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex};
@@ -11,6 +12,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow};
 use clap::Args;
 use hil_common::ipc::{Inbox, leave_domain, open_node};
+use hil_common::log_writer::{EndRecord, end_record_path};
 use hil_common::messages::State as StateMsg;
 use hil_common::report::FlightSummary;
 use hil_common::shutdown::Shutdown;
@@ -37,13 +39,13 @@ pub struct RunCmdArgs {
     #[command(flatten)]
     pub run: RunArgs,
     /// Pin the plant and the controller to these CPUs: `PLANT,CONTROLLER`.
-    #[arg(long, value_name = "P,C", value_parser = cpus)]
+    #[arg(long, value_name = "P,C", value_parser = cpus, allow_hyphen_values = true)]
     pub cpus: Option<(usize, usize)>,
     /// SCHED_FIFO at this priority for both processes (1-99).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99), allow_hyphen_values = true)]
     pub rt_priority: Option<i32>,
     /// Hold /dev/cpu_dma_latency open with this value (µs) in both processes.
-    #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..))]
+    #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..), allow_hyphen_values = true)]
     pub cpu_dma_latency: Option<i32>,
     /// Do not lock the processes' memory.
     #[arg(long)]
@@ -52,25 +54,25 @@ pub struct RunCmdArgs {
     #[arg(long)]
     pub realtime: bool,
     /// The plant's command watchdog (s); see `hil plant --help`.
-    #[arg(long, value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
+    #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub cmd_timeout: Option<f64>,
     /// What the plant's rotors do in failsafe.
     #[arg(long, value_enum, default_value = "hold")]
     pub failsafe: FailsafeArg,
     /// The controller's stale-State timeout (s); see `hil controller --help`.
-    #[arg(long, value_name = "S", value_parser = seconds, allow_negative_numbers = true)]
+    #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub state_timeout: Option<f64>,
     /// Write the plant's run log here.
-    #[arg(long, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     /// Keep every Nth plant step in the log.
-    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
     pub decimate: u64,
     /// Print only the summary, as one JSON object.
     #[arg(long)]
     pub json: bool,
     /// Draw the paper's figures of this flight into a PNG.
-    #[arg(long, value_name = "FILE.png")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
 }
 
@@ -97,7 +99,7 @@ const TAIL_LINES: usize = 20;
 
 impl Proc {
     fn spawn(name: &'static str, args: &[String], bar: &ProgressBar) -> Result<Self, Failure> {
-        let exe = std::env::current_exe()
+        let exe = super::exe::hil_exe()
             .context("cannot find the hil binary")
             .map_err(runtime)?;
         let mut child = Command::new(exe)
@@ -349,6 +351,19 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     bar.finish_and_clear();
     drop(observer);
     leave_domain(&config);
+    // A plant killed by a signal could not say so next to its log: say it for it.
+    if let (Some(path), Some(sig)) = (&log, plant.status.and_then(|s| s.signal()))
+        && !end_record_path(path).exists()
+    {
+        match EndRecord::of_killed(path, plant.child.id(), sig) {
+            Ok(r) => {
+                if let Err(e) = r.write(path) {
+                    tracing::warn!("run: {e}");
+                }
+            }
+            Err(e) => tracing::warn!("run: {e}"),
+        }
+    }
 
     let (pv, cv) = (plant.output(), ctl.output());
     if let Some(msg) = failed {

@@ -1,0 +1,287 @@
+//! Kills and what they leave: every `kill -9` of the controller, the plant and the bridge is
+//! detected, survived and cleaned up; the run log is complete after SIGINT and after the
+//! controller's death, and loses at most its last flush after the plant's own.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use hil_common::log_writer::{EndRecord, end_record_path};
+use hil_common::runlog::read_file;
+use serde_json::Value;
+
+mod common;
+use common::*;
+
+fn soak(d: &Domain, dir: &Path, args: &[&str]) -> Value {
+    let mut a = args.to_vec();
+    let out = dir.display().to_string();
+    a.extend(["--out-dir", &out, "--json"]);
+    json_of(&d.hil("soak", &a).output().unwrap(), "hil soak")
+}
+
+fn end_record(log: &Path) -> EndRecord {
+    let text = std::fs::read_to_string(end_record_path(log))
+        .unwrap_or_else(|e| panic!("no end record next to {}: {e}", log.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+fn assert_every_kill_survived(v: &Value, kills: u64) {
+    assert_eq!(v["kills_tried"], kills, "{v}");
+    assert_eq!(v["kills_detected"], kills, "{v}");
+    assert_eq!(v["kills_recovered"], kills, "{v}");
+    // Each restarted process found the dead one's iceoryx2 files and removed them: the domain
+    // holds exactly what a running rig holds after every kill, and nothing once all have ended.
+    let running = v["iceoryx2_files_running"].as_u64().unwrap();
+    assert!(running > 0);
+    for k in v["kills"].as_array().unwrap() {
+        assert_eq!(k["iceoryx2_files"], running, "{k}");
+    }
+    assert_eq!(v["iceoryx2_files_after"], 0, "{v}");
+}
+
+#[test]
+fn every_kill_of_the_controller_the_plant_and_the_bridge_is_detected_survived_and_cleaned_up() {
+    let (plant_dir, bridge_dir) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (dp, db) = (Domain::new(), Domain::new());
+    let port = {
+        let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        s.local_addr().unwrap().port().to_string()
+    };
+    // The two rigs side by side, each in its own domain: 20 kills of the controller and 20 of
+    // the plant in turn, and 20 of the bridge (between a controller and a vehicle).
+    let (plant_rig, bridge_rig) = std::thread::scope(|s| {
+        let a = s.spawn(|| {
+            soak(
+                &dp,
+                plant_dir.path(),
+                &["--kills", "40", "--kill-every", "1", "--seed", "7"],
+            )
+        });
+        let b = s.spawn(|| {
+            soak(
+                &db,
+                bridge_dir.path(),
+                &[
+                    "--rig",
+                    "bridge",
+                    "--victims",
+                    "bridge",
+                    "--kills",
+                    "20",
+                    "--kill-every",
+                    "1",
+                    "--port",
+                    &port,
+                ],
+            )
+        });
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert_every_kill_survived(&plant_rig, 40);
+    assert_every_kill_survived(&bridge_rig, 20);
+    let roles = &plant_rig["roles"];
+    assert_eq!(roles["controller"]["killed"], 20);
+    assert_eq!(roles["plant"]["killed"], 20);
+    assert_eq!(bridge_rig["roles"]["bridge"]["killed"], 20);
+    // The plant's watchdog fired at least once per dead controller.
+    assert!(roles["plant"]["failsafe_entries"].as_u64().unwrap() >= 20);
+    // Every plant log says how its run ended: 20 killed, the last one by SIGINT with nothing
+    // missing; a killed one holds whole rows up to its last flush.
+    let mut killed = 0;
+    for e in std::fs::read_dir(plant_dir.path()).unwrap() {
+        let path = e.unwrap().path();
+        if path.extension().is_some_and(|x| x == "csv") {
+            let r = end_record(&path);
+            if r.ended.starts_with("killed") {
+                killed += 1;
+            } else {
+                assert_eq!(r.ended, "signal", "{}", path.display());
+            }
+        }
+    }
+    assert_eq!(killed, 20);
+    assert_eq!(roles["plant"]["log_rows_missing_after_sigint"], 0);
+}
+
+fn flight_with_logs(d: &Domain, dir: &Path) -> (std::process::Child, std::process::Child, PathBuf) {
+    let log = dir.join("plant.csv");
+    let flight = [
+        "--law",
+        "lqr",
+        "--sync",
+        "free",
+        "--duration",
+        "6",
+        "--json",
+    ];
+    let mut p = flight.to_vec();
+    p.extend(["--out", log.to_str().unwrap()]);
+    let plant = d.spawn("plant", &p);
+    let ctl = d.spawn("controller", &flight);
+    (plant, ctl, log)
+}
+
+fn signal(pid: u32, sig: i32) {
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+#[test]
+fn sigint_leaves_a_complete_log_and_an_end_record_saying_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Domain::new();
+    let (mut plant, ctl, log) = flight_with_logs(&d, dir.path());
+    let err = watch(&mut plant);
+    assert!(wait_for_text(
+        &err,
+        "armed by the first command",
+        Duration::from_secs(20)
+    ));
+    std::thread::sleep(Duration::from_secs(2));
+    signal(plant.id(), libc::SIGINT);
+    let pv = json_of(&plant.wait_with_output().unwrap(), "hil plant");
+    json_of(&ctl.wait_with_output().unwrap(), "hil controller");
+    let steps = pv["steps"].as_u64().unwrap();
+    assert!(steps < 6000, "the flight should have been cut short");
+    let rows = read_file(&log).unwrap();
+    let r = end_record(&log);
+    assert_eq!(r.ended, "signal");
+    // Every step the plant took is in the log: states 0..=steps.
+    assert_eq!(rows.len() as u64, steps + 1);
+    assert_eq!(r.rows, rows.len() as u64);
+    assert_eq!(r.last_t, Some(rows.last().unwrap().t));
+    assert_eq!(pv["processes"]["plant"]["dropped_log_rows"], 0);
+}
+
+#[test]
+fn a_killed_controller_leaves_the_plant_log_complete_to_the_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Domain::new();
+    let (mut plant, mut ctl, log) = flight_with_logs(&d, dir.path());
+    let err = watch(&mut plant);
+    assert!(wait_for_text(
+        &err,
+        "armed by the first command",
+        Duration::from_secs(20)
+    ));
+    std::thread::sleep(Duration::from_millis(1500));
+    kill9(&mut ctl);
+    let pv = json_of(&plant.wait_with_output().unwrap(), "hil plant");
+    assert_eq!(pv["processes"]["plant"]["ended"], "completed");
+    assert!(
+        pv["processes"]["plant"]["failsafe_entries"]
+            .as_u64()
+            .unwrap()
+            >= 1
+    );
+    let rows = read_file(&log).unwrap();
+    assert_eq!(rows.len(), 6001);
+    let r = end_record(&log);
+    assert_eq!((r.ended.as_str(), r.rows), ("completed", 6001));
+}
+
+#[test]
+fn a_killed_plant_loses_at_most_the_last_flush_of_its_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Domain::new();
+    let log = dir.path().join("plant.csv");
+    let seen = dir.path().join("ctl.csv");
+    let flight = [
+        "--law",
+        "lqr",
+        "--sync",
+        "free",
+        "--duration",
+        "20",
+        "--json",
+    ];
+    let mut p = flight.to_vec();
+    p.extend(["--out", log.to_str().unwrap()]);
+    let mut plant = d.spawn("plant", &p);
+    let mut c = flight.to_vec();
+    c.extend(["--out", seen.to_str().unwrap()]);
+    let mut ctl = d.spawn("controller", &c);
+    let err = watch(&mut plant);
+    assert!(wait_for_text(
+        &err,
+        "armed by the first command",
+        Duration::from_secs(20)
+    ));
+    std::thread::sleep(Duration::from_millis(2500));
+    kill9(&mut plant);
+    let cerr = watch(&mut ctl);
+    assert!(wait_for_text(
+        &cerr,
+        "stalled or died",
+        Duration::from_secs(10)
+    ));
+    signal(ctl.id(), libc::SIGINT);
+    json_of(&ctl.wait_with_output().unwrap(), "hil controller");
+    // The plant could not say how it ended: no end record; a supervisor writes one for it.
+    assert!(!end_record_path(&log).exists());
+    let r = EndRecord::of_killed(&log, plant.id(), libc::SIGKILL).unwrap();
+    assert!(r.rows > 1000, "{r:?}");
+    // The controller answered States up to the plant's death; the plant's log reaches to
+    // within its flush period (50 ms, plus the writer's 5 ms poll) of the last one, in
+    // simulated time, which a free plant keeps in step with the wall clock.
+    let last_answered = read_file(&seen).unwrap().last().unwrap().t;
+    let logged = r.last_t.unwrap();
+    assert!(
+        logged >= last_answered - 0.1,
+        "the log ends at {logged} s, the plant lived to {last_answered} s"
+    );
+}
+
+/// The children of `pid` (from /proc), with their command lines.
+fn children(pid: u32) -> Vec<(u32, String)> {
+    let text =
+        std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+    text.split_whitespace()
+        .filter_map(|c| c.parse().ok())
+        .map(|c: u32| {
+            let cmd = std::fs::read(format!("/proc/{c}/cmdline")).unwrap_or_default();
+            (c, String::from_utf8_lossy(&cmd).replace('\0', " "))
+        })
+        .collect()
+}
+
+#[test]
+fn hil_run_writes_the_end_record_of_a_plant_killed_under_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Domain::new();
+    let log = dir.path().join("run.csv");
+    let mut run = d.spawn(
+        "run",
+        &[
+            "--sync",
+            "free",
+            "--duration",
+            "20",
+            "--out",
+            log.to_str().unwrap(),
+            "--json",
+        ],
+    );
+    let _err = watch(&mut run);
+    let plant = (0..200)
+        .find_map(|_| {
+            std::thread::sleep(Duration::from_millis(50));
+            children(run.id())
+                .into_iter()
+                .find(|(_, cmd)| cmd.contains(" plant "))
+        })
+        .expect("hil run started no plant")
+        .0;
+    std::thread::sleep(Duration::from_secs(2));
+    signal(plant, libc::SIGKILL);
+    let o = run.wait_with_output().unwrap();
+    assert!(
+        !o.status.success(),
+        "hil run must fail when its plant is killed"
+    );
+    let r = end_record(&log);
+    assert_eq!(r.ended, "killed (signal 9)");
+    assert_eq!(r.pid, plant);
+    assert!(r.rows > 500, "{r:?}");
+}
