@@ -285,3 +285,54 @@ fn hil_run_writes_the_end_record_of_a_plant_killed_under_it() {
     assert_eq!(r.pid, plant);
     assert!(r.rows > 500, "{r:?}");
 }
+
+#[test]
+fn the_shared_memory_and_the_iceoryx2_folder_are_the_owners_only() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = Domain::new();
+    // A folder that does not exist yet: the first process creates it, owner-only.
+    let root = d.root_path().join("fresh");
+    let root_arg = format!("{}/", root.display());
+    let flight = [
+        "--sync",
+        "free",
+        "--duration",
+        "3",
+        "--json",
+        "--iox2-root",
+        &root_arg,
+        "--iox2-prefix",
+        d.prefix(),
+    ];
+    let spawn = |sub: &str| {
+        std::process::Command::new(HIL)
+            .arg(sub)
+            .args(flight)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut plant = spawn("plant");
+    let ctl = spawn("controller");
+    let err = watch(&mut plant);
+    assert!(wait_for_text(
+        &err,
+        "armed by the first command",
+        Duration::from_secs(20)
+    ));
+    let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+    let shm: Vec<PathBuf> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().starts_with(d.prefix()))
+        .map(|e| e.path())
+        .collect();
+    assert!(shm.len() > 5, "the rig's segments: {shm:?}");
+    for p in &shm {
+        assert_eq!(mode(p) & 0o077, 0, "{} is {:o}", p.display(), mode(p));
+    }
+    assert_eq!(mode(&root), 0o700, "{}", root.display());
+    json_of(&plant.wait_with_output().unwrap(), "hil plant");
+    json_of(&ctl.wait_with_output().unwrap(), "hil controller");
+}

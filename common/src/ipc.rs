@@ -441,6 +441,7 @@ pub fn join_domain(
     }
     let guard = DomainGuard::new(&config);
     let node = open_node(&format!("hil-{role}-{run_id}"), &config)?;
+    restrict_segments(role, &ipc.prefix);
     Ok((guard, node))
 }
 
@@ -470,6 +471,31 @@ fn secure_root(role: &str, config: &Config) {
         match std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o700)) {
             Ok(()) => tracing::info!("{role}: {} is now owner-only (0700)", root.display()),
             Err(e) => tracing::warn!("{role}: cannot make {} owner-only: {e}", root.display()),
+        }
+    }
+}
+
+/// The domain's shared-memory files, owner only. iceoryx2 0.10 makes its segments 0600 but its
+/// global management segment (`…global_mgmt`, created with the first node) 0666, writable by
+/// every user; it is narrowed to 0600 here, right after the node that may have created it.
+/// Processes of the same user open it as before; files of another user are left alone.
+fn restrict_segments(role: &str, prefix: &str) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    // Safety: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    for e in dir.filter_map(Result::ok) {
+        if !e.file_name().to_string_lossy().starts_with(prefix) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        if meta.uid() == me && meta.mode() & 0o077 != 0 {
+            match std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600)) {
+                Ok(()) => tracing::debug!("{role}: {} narrowed to 0600", e.path().display()),
+                Err(err) => tracing::warn!("{role}: cannot narrow {}: {err}", e.path().display()),
+            }
         }
     }
 }

@@ -29,6 +29,14 @@ impl Domain {
         }
     }
 
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    pub fn root_path(&self) -> &std::path::Path {
+        self.root.path()
+    }
+
     pub fn args(&self) -> Vec<String> {
         vec![
             "--iox2-prefix".into(),
