@@ -321,6 +321,21 @@ impl ApJsonBridge {
         }
     }
 
+    /// Ends a datagram fed with [`ApJsonBridge::feed`]: a record it left open (a torn or
+    /// unterminated object, trailing noise) is dropped now (Malformed, or nothing if it was only
+    /// whitespace) instead of running on into the next datagram, where it would swallow a state
+    /// sent without a leading newline. Call it after every datagram of a datagram link (UDP); a
+    /// byte stream (serial) has no such boundary.
+    /// After the physics went silent: its next state may start a new clock (a restarted
+    /// backend counts from 0 again), so the next time stamp is taken whatever it is.
+    pub fn restart_clock(&mut self) {
+        self.last_time_usec = None;
+    }
+
+    pub fn end_datagram(&mut self, on_state: &mut dyn FnMut(Observation)) {
+        self.end_record(on_state);
+    }
+
     fn end_record(&mut self, on_state: &mut dyn FnMut(Observation)) {
         if !self.overflow && !self.record.iter().all(|b| is_ws(*b)) {
             match decode_state(&self.record) {
@@ -873,6 +888,30 @@ mod tests {
     fn angle_diff(a: f64, b: f64) -> f64 {
         let d = (a - b).rem_euclid(2.0 * PI);
         d.min(2.0 * PI - d)
+    }
+
+    #[test]
+    fn a_record_cut_by_the_end_of_a_datagram_does_not_swallow_the_next_datagram() {
+        let mut physics = ApJsonPhysics::new();
+        let whole = line(&mut physics, 2.0, &sample_state());
+        let whole = whole.trim_ascii();
+        // A torn datagram, cut inside a string, then a state without the optional newlines.
+        let cut = &line(&mut physics, 1.0, &sample_state())[..20];
+        let mut stream = ApJsonBridge::new(400);
+        assert!(feed(&mut stream, cut).is_empty());
+        assert!(
+            feed(&mut stream, whole).is_empty(),
+            "taken into the open record"
+        );
+        let mut bridge = ApJsonBridge::new(400);
+        assert!(feed(&mut bridge, cut).is_empty());
+        bridge.end_datagram(&mut |_| panic!("a state from a cut record"));
+        assert_eq!(bridge.drops().malformed, 1);
+        assert_eq!(feed(&mut bridge, whole).len(), 1);
+        // Whitespace left over is not a record.
+        assert!(feed(&mut bridge, b"\n  ").is_empty());
+        bridge.end_datagram(&mut |_| panic!("a state from whitespace"));
+        assert_eq!(bridge.drops().total(), 1);
     }
 
     #[test]

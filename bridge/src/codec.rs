@@ -98,6 +98,23 @@ impl BridgeCodec {
         }
     }
 
+    /// After the vehicle went silent: take its next time stamp as the start of a new clock.
+    pub fn restart_clock(&mut self) {
+        match self {
+            BridgeCodec::Mavlink(m) => m.restart_clock(),
+            BridgeCodec::ArdupilotJson(j) => j.restart_clock(),
+        }
+    }
+
+    /// The end of one datagram of a datagram link: nothing it left incomplete waits for the next
+    /// one (see [`MavlinkBridge::end_datagram`], [`ApJsonBridge::end_datagram`]).
+    pub fn end_datagram(&mut self, on_state: &mut dyn FnMut(Observation)) {
+        match self {
+            BridgeCodec::Mavlink(m) => m.end_datagram(on_state),
+            BridgeCodec::ArdupilotJson(j) => j.end_datagram(on_state),
+        }
+    }
+
     pub fn drops(&self) -> DropCounts {
         match self {
             BridgeCodec::Mavlink(m) => *m.drops(),

@@ -166,6 +166,28 @@ impl Framer {
         pos
     }
 
+    /// The end of a datagram: no more bytes will come for the frame pending, if any (a datagram
+    /// carries whole frames), so its candidate is refused as Malformed, costing its magic byte
+    /// like any refused candidate, and the bytes after that magic are scanned again on their own.
+    /// Nothing is left pending, so a cut frame cannot take the next datagram's bytes as its own
+    /// tail, nor hold back the frames behind it.
+    fn end_datagram(
+        &mut self,
+        drops: &mut DropCounts,
+        mut on_frame: impl FnMut(Frame<'_>, &mut DropCounts),
+    ) {
+        // A scan leaves only a frame start (a magic) pending; each round refuses one.
+        while self.len > 0 {
+            drops.count(Drop::Malformed);
+            self.rejected += 1;
+            self.buf.copy_within(1..self.len, 0);
+            self.len -= 1;
+            let used = self.scan(drops, &mut on_frame);
+            self.buf.copy_within(used..self.len, 0);
+            self.len -= used;
+        }
+    }
+
     /// Bytes waiting for the rest of their frame.
     #[cfg(test)]
     fn pending(&self) -> usize {
@@ -263,6 +285,13 @@ pub struct MavlinkBridge {
 }
 
 impl MavlinkBridge {
+    /// After the vehicle went silent: its next state may start a new clock (a restarted
+    /// simulator counts from 0 again), so the next time stamp is taken whatever it is. The
+    /// system id stays locked.
+    pub fn restart_clock(&mut self) {
+        self.peer.last_time = None;
+    }
+
     pub fn new(cfg: BridgeConfig) -> Self {
         Self {
             origin: cfg.origin,
@@ -352,6 +381,26 @@ impl MavlinkBridge {
             ..
         } = self;
         framer.feed(bytes, drops, |frame, drops| {
+            match Self::observe(origin, peer, &frame) {
+                Ok(obs) => on_state(obs),
+                Err(why) => drops.count(why),
+            }
+        });
+    }
+
+    /// Ends a datagram fed with [`MavlinkBridge::feed`]: a frame it left incomplete is dropped
+    /// (Malformed) instead of waiting for the next datagram, and any frame found behind that
+    /// frame's start goes to `on_state` as in `feed`. Call it after every datagram of a datagram
+    /// link (UDP); a byte stream (serial) has no such boundary.
+    pub fn end_datagram(&mut self, on_state: &mut dyn FnMut(Observation)) {
+        let Self {
+            origin,
+            framer,
+            drops,
+            peer,
+            ..
+        } = self;
+        framer.end_datagram(drops, |frame, drops| {
             match Self::observe(origin, peer, &frame) {
                 Ok(obs) => on_state(obs),
                 Err(why) => drops.count(why),
@@ -1013,6 +1062,34 @@ mod tests {
         assert_eq!(d.bad_crc, 1);
         // Only the bad frame's magic was a candidate; the rest of it was skipped.
         assert_eq!(d.bytes_skipped, first_len as u64 - 1);
+    }
+
+    #[test]
+    fn a_frame_cut_by_the_end_of_a_datagram_does_not_swallow_the_next_datagram() {
+        let mut vehicle = MavlinkVehicle::new(VehicleConfig::default());
+        let mut cut = states_frames(&mut vehicle, &[(1, sample_state(0.0))]);
+        // A length byte with a bit set: the frame claims more than any one state frame holds.
+        cut[1] |= 0x80;
+        let next = states_frames(&mut vehicle, &[(2, sample_state(1.0))]);
+        // Fed as a stream, the claim waits for bytes and holds the next frame back.
+        let mut stream = MavlinkBridge::new(BridgeConfig::default());
+        assert!(observe(&mut stream, &cut).is_empty());
+        assert!(observe(&mut stream, &next).is_empty());
+        // Ended as a datagram, the cut frame is dropped at once and the next one decodes.
+        let mut bridge = MavlinkBridge::new(BridgeConfig::default());
+        assert!(observe(&mut bridge, &cut).is_empty());
+        bridge.end_datagram(&mut |_| panic!("a state from a cut frame"));
+        assert_eq!(bridge.drops().malformed, 1);
+        assert_eq!(bridge.drops().bytes_skipped, cut.len() as u64 - 1);
+        assert_eq!(observe(&mut bridge, &next).len(), 1);
+        // A frame found behind the refused start is still handed on.
+        let mut behind = vec![MAGIC, 200, 0, 0, 0, 2, 200, 115, 0, 0];
+        behind.extend(states_frames(&mut vehicle, &[(3, sample_state(2.0))]));
+        assert!(observe(&mut bridge, &behind).is_empty());
+        let mut got = Vec::new();
+        bridge.end_datagram(&mut |o| got.push(o.time_usec));
+        assert_eq!(got, [3]);
+        assert_eq!(bridge.drops().malformed, 2);
     }
 
     #[test]

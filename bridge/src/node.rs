@@ -37,6 +37,8 @@ use crate::wire::{self, Wire, WireError};
 
 /// Consecutive fresh commands that re-arm the bridge after a command failsafe.
 pub const REARM_COMMANDS: u32 = 3;
+/// While the vehicle is silent (free), motors off are resent this often (ns).
+const LOST_RESEND_NS: u64 = 50_000_000;
 /// Largest datagram or serial chunk read at once.
 const READ_BUF: usize = 4096;
 
@@ -351,7 +353,15 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
     ) -> Result<Option<Observation>, BridgeError> {
         let mut newest = None;
         match self.wire.recv(buf, timeout) {
-            Ok(Some(n)) => self.codec.feed(&buf[..n], &mut |o| newest = Some(o)),
+            Ok(Some(n)) => {
+                let mut keep = |o| newest = Some(o);
+                self.codec.feed(&buf[..n], &mut keep);
+                // A datagram carries whole frames: what it left incomplete is dropped now rather
+                // than joined to the next datagram, where it would hold back or swallow a state.
+                if !self.wire.is_stream() {
+                    self.codec.end_datagram(&mut keep);
+                }
+            }
             Ok(None) => {}
             // An oversized datagram is dropped whole, counted, and the bridge goes on.
             Err(WireError::Truncated { .. }) => self.oversized += 1,
@@ -396,6 +406,7 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
         let period = (1e9 / self.opts.control_rate_hz).round() as u64;
         let mut next_send = monotonic_ns() + period;
         let mut next_heartbeat = monotonic_ns();
+        let mut next_lost_send = 0u64;
         let lockstep = self.opts.sync == SyncMode::Lockstep;
         let state_timeout = self.opts.state_timeout.as_nanos() as u64;
         let cmd_timeout = self.opts.cmd_timeout.as_nanos() as u64;
@@ -429,8 +440,18 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             let now = monotonic_ns();
             if let Some(obs) = obs {
                 if self.state_lost {
-                    tracing::warn!("bridge: vehicle states again");
                     self.state_lost = false;
+                    let went_back = self.last_obs.is_some_and(|l| obs.time_usec < l.time_usec);
+                    if went_back {
+                        // A restarted vehicle: a new session, so that the controller starts
+                        // afresh on it as on a restarted plant.
+                        self.session = new_session();
+                        tracing::warn!(
+                            "bridge: vehicle states again (a restarted vehicle: its clock went back)"
+                        );
+                    } else {
+                        tracing::warn!("bridge: vehicle states again");
+                    }
                 }
                 self.last_obs = Some(obs);
                 self.last_obs_ns = now;
@@ -464,6 +485,8 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             {
                 self.state_lost = true;
                 self.r.state_timeouts += 1;
+                // A vehicle restarted meanwhile counts its time from 0 again.
+                self.codec.restart_clock();
                 tracing::warn!(
                     "bridge: no vehicle state for {:?}: State published invalid, motors off",
                     self.opts.state_timeout
@@ -490,9 +513,14 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
                 if now >= next_send {
                     // Keep the deadlines absolute; skip the ones missed rather than bursting.
                     next_send += period * (1 + (now - next_send) / period);
+                    let t = self.last_obs.map_or(0, |o| o.time_usec);
                     if !self.state_lost {
-                        let t = self.last_obs.map_or(0, |o| o.time_usec);
                         self.actuate(t)?;
+                    } else if now >= next_lost_send {
+                        // Motors off, repeated now and then: a vehicle restarted behind a
+                        // `udp-listen` link learns from it where the bridge is.
+                        self.actuate(t)?;
+                        next_lost_send = now + LOST_RESEND_NS;
                     }
                 }
             }

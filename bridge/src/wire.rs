@@ -32,6 +32,7 @@
 use std::io;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::os::fd::{AsRawFd, RawFd};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// One byte link. Implementations own their file descriptor; dropping the link closes it.
@@ -75,12 +76,14 @@ pub enum WireError {
         source: serialport::Error,
     },
     /// A datagram did not fit the receive buffer. It has been consumed: its tail is gone, and
-    /// passing the head on would hand a decoder a frame that only looks plausible.
+    /// passing the head on would hand a decoder a frame that only looks plausible. The endpoint
+    /// is shared, not formatted: anyone can send an oversized datagram, and that must not make
+    /// the receive loop allocate.
     #[error(
         "{endpoint}: dropped a {len}-byte datagram that does not fit the {capacity}-byte buffer"
     )]
     Truncated {
-        endpoint: String,
+        endpoint: Arc<str>,
         len: usize,
         capacity: usize,
     },
@@ -234,6 +237,10 @@ impl Deadline {
             .div_ceil(1_000_000);
         libc::c_int::try_from(ms).unwrap_or(libc::c_int::MAX)
     }
+
+    fn passed(self) -> bool {
+        self.0.is_some_and(|at| Instant::now() >= at)
+    }
 }
 
 /// Waits until `fd` reports one of `events` (or an error/hang-up condition) or the deadline
@@ -315,17 +322,18 @@ fn sockaddr_to_std(storage: &libc::sockaddr_storage) -> Option<SocketAddr> {
 
 /// The receive loop both UDP links share: poll, take one datagram, let `accept` judge its
 /// source. Refused datagrams are counted and the wait goes on until the deadline, so a chatty
-/// stranger cannot make `recv` return early with nothing.
+/// stranger cannot make `recv` return early with nothing, nor late: once the deadline has
+/// passed, a refused datagram ends the wait even if more are queued behind it.
 fn recv_from_peer(
     sock: &UdpSocket,
-    endpoint: impl Fn() -> String,
+    endpoint: &Arc<str>,
     buf: &mut [u8],
     timeout: Duration,
     foreign: &mut u64,
     mut accept: impl FnMut(SocketAddr) -> bool,
 ) -> Result<Option<usize>, WireError> {
     let io_err = |what, source| WireError::Io {
-        endpoint: endpoint(),
+        endpoint: endpoint.to_string(),
         what,
         source,
     };
@@ -340,11 +348,17 @@ fn recv_from_peer(
             Ok((len, from)) => {
                 if !from.is_some_and(&mut accept) {
                     *foreign += 1;
+                    // A stranger keeping the socket busy would otherwise hold the caller here
+                    // (poll never times out while data is queued): no command sent, no state
+                    // timeout noticed, for as long as the flood lasts.
+                    if deadline.passed() {
+                        return Ok(None);
+                    }
                     continue;
                 }
                 if len > buf.len() {
                     return Err(WireError::Truncated {
-                        endpoint: endpoint(),
+                        endpoint: Arc::clone(endpoint),
                         len,
                         capacity: buf.len(),
                     });
@@ -389,6 +403,8 @@ struct Udp {
     sock: UdpSocket,
     local: SocketAddr,
     peer: SocketAddr,
+    /// `udp LOCAL -> PEER`, for errors.
+    name: Arc<str>,
     foreign: u64,
 }
 
@@ -438,6 +454,7 @@ impl Udp {
             sock,
             local,
             peer,
+            name: format!("udp {local} -> {peer}").into(),
             foreign: 0,
         })
     }
@@ -469,11 +486,14 @@ impl Wire for Udp {
 
     fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<Option<usize>, WireError> {
         let peer = self.peer;
-        let (local, sock) = (self.local, &self.sock);
-        let endpoint = || format!("udp {local} -> {peer}");
-        recv_from_peer(sock, endpoint, buf, timeout, &mut self.foreign, |from| {
-            same_endpoint(from, peer)
-        })
+        recv_from_peer(
+            &self.sock,
+            &self.name,
+            buf,
+            timeout,
+            &mut self.foreign,
+            |from| same_endpoint(from, peer),
+        )
     }
 
     fn kind(&self) -> &'static str {
@@ -499,6 +519,8 @@ struct UdpListen {
     sock: UdpSocket,
     local: SocketAddr,
     peer: Option<SocketAddr>,
+    /// `udp-listen LOCAL`, for errors.
+    name: Arc<str>,
     foreign: u64,
 }
 
@@ -520,6 +542,7 @@ impl UdpListen {
             sock,
             local,
             peer: None,
+            name: format!("udp-listen {local}").into(),
             foreign: 0,
         })
     }
@@ -541,12 +564,10 @@ impl Wire for UdpListen {
     }
 
     fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<Option<usize>, WireError> {
-        let local = self.local;
         let peer = &mut self.peer;
-        let endpoint = || format!("udp-listen {local}");
         recv_from_peer(
             &self.sock,
-            endpoint,
+            &self.name,
             buf,
             timeout,
             &mut self.foreign,
@@ -831,6 +852,27 @@ mod tests {
             stranger.recv_from(&mut [0u8; 64]).is_err(),
             "the stranger got a reply"
         );
+    }
+
+    #[test]
+    fn strangers_queued_ahead_cannot_keep_recv_past_its_deadline() {
+        let (mut listen, mut udp, addr) = linked_pair();
+        let stranger = UdpSocket::bind("127.0.0.1:0").unwrap();
+        for _ in 0..50 {
+            stranger.send_to(b"stranger", addr).unwrap();
+        }
+        udp.send(b"from the peer").unwrap();
+        std::thread::sleep(SHORT);
+        // Past its (zero) deadline, recv gives up at the first stranger: a flood that keeps the
+        // queue full must not hold the caller's loop inside recv.
+        assert_eq!(recv_text(listen.as_mut(), Duration::ZERO), None);
+        assert_eq!(listen.foreign(), 1);
+        // Within its deadline it skips them all to the peer's datagram.
+        assert_eq!(
+            recv_text(listen.as_mut(), LONG).as_deref(),
+            Some("from the peer")
+        );
+        assert_eq!(listen.foreign(), 50);
     }
 
     #[test]

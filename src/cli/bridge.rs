@@ -1,7 +1,7 @@
 //! `hil bridge` and `hil vehicle`.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
@@ -9,6 +9,7 @@ use hil_bridge::codec::Protocol;
 use hil_bridge::frames::Origin;
 use hil_bridge::node::{self, BridgeOptions};
 use hil_bridge::vehicle::{self, VehicleOptions};
+use hil_bridge::wire::WireError;
 use hil_common::shutdown::Shutdown;
 use hil_common::sync::SyncMode;
 use hil_plant::node::LogOptions;
@@ -34,14 +35,26 @@ impl From<ProtocolArg> for Protocol {
     }
 }
 
-/// A duration written like `100ms`, `2s`, `1500us`.
+/// A duration written like `100ms`, `2s`, `1500us`: longer than 0, shorter than the 1e7 s
+/// that [`super::process_args::seconds`] allows.
 pub fn duration(s: &str) -> Result<Duration, String> {
     let d = humantime::parse_duration(s).map_err(|e| format!("`{s}`: {e} (write e.g. 100ms)"))?;
     if d.is_zero() {
         Err(format!("`{s}` must be longer than 0"))
+    } else if d.as_secs_f64() >= 1e7 {
+        Err(format!("`{s}` must be shorter than 1e7 s"))
     } else {
         Ok(d)
     }
+}
+
+/// A link that failed to open or run, named `--link`: bad input when the URL is wrong or names a
+/// serial device that does not exist, a failure while running otherwise.
+fn link_failure(w: WireError) -> Failure {
+    let bad_input =
+        w.is_input() || matches!(&w, WireError::Serial { path, .. } if !Path::new(path).exists());
+    let e = anyhow::Error::new(w).context("--link");
+    if bad_input { input(e) } else { runtime(e) }
 }
 
 fn origin(s: &str) -> Result<Origin, String> {
@@ -71,16 +84,16 @@ pub struct BridgeArgs {
     pub protocol: ProtocolArg,
     /// No fresh RotorCommand for this long: motors off, disarmed. Default: 3 control periods
     /// (free), 100ms (lockstep).
-    #[arg(long, value_name = "DURATION", value_parser = duration)]
+    #[arg(long, value_name = "DURATION", value_parser = duration, allow_hyphen_values = true)]
     pub cmd_timeout: Option<Duration>,
     /// No vehicle state for this long: State published invalid, motors off.
-    #[arg(long, value_name = "DURATION", value_parser = duration, default_value = "100ms")]
+    #[arg(long, value_name = "DURATION", value_parser = duration, default_value = "100ms", allow_hyphen_values = true)]
     pub state_timeout: Duration,
-    /// Accept only this MAVLink system id (default: the first one heard).
-    #[arg(long, value_name = "N")]
+    /// Accept only this MAVLink system id, 1-255 (default: the first one heard).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..), allow_hyphen_values = true)]
     pub peer_sysid: Option<u8>,
     /// Flat-earth origin of HIL_STATE_QUATERNION positions: `LAT,LON,ALT`.
-    #[arg(long, value_name = "LAT,LON,ALT", value_parser = origin, default_value = "47.397742,8.545594,488.0")]
+    #[arg(long, value_name = "LAT,LON,ALT", value_parser = origin, default_value = "47.397742,8.545594,488.0", allow_hyphen_values = true)]
     pub origin: Origin,
     /// Print only the report, as one JSON object.
     #[arg(long)]
@@ -116,7 +129,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = node::run(&opts, &shutdown).map_err(|e| match e {
-        hil_bridge::node::BridgeError::Wire(w) if w.is_input() => input(w),
+        hil_bridge::node::BridgeError::Wire(w) => link_failure(w),
         other => runtime(other),
     })?;
     let text = serde_json::to_string_pretty(&report).map_err(runtime)?;
@@ -149,12 +162,12 @@ pub struct VehicleArgs {
     /// MAVLink: send ODOMETRY (LOCAL_NED / BODY_FRD) instead of HIL_STATE_QUATERNION.
     #[arg(long)]
     pub odometry: bool,
-    #[arg(long, value_name = "LAT,LON,ALT", value_parser = origin, default_value = "47.397742,8.545594,488.0")]
+    #[arg(long, value_name = "LAT,LON,ALT", value_parser = origin, default_value = "47.397742,8.545594,488.0", allow_hyphen_values = true)]
     pub origin: Origin,
     /// Write the run log (the CSV of `hil sim`) here.
-    #[arg(long, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
-    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
     pub decimate: u64,
     /// Print only the report, as one JSON object.
     #[arg(long)]
@@ -163,6 +176,9 @@ pub struct VehicleArgs {
 
 pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
     let flight = args.flight.flight()?;
+    // The vehicle has no iceoryx2 topics, but takes the same options as its peers: refuse the
+    // same bad ones.
+    args.run.ipc().config().map_err(input)?;
     let opts = VehicleOptions {
         link: args.link.clone(),
         bind: args.bind,
@@ -185,7 +201,7 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {
-        hil_bridge::vehicle::VehicleError::Wire(w) if w.is_input() => input(w),
+        hil_bridge::vehicle::VehicleError::Wire(w) => link_failure(w),
         other => runtime(other),
     })?;
     if args.json {
