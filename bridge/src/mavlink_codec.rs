@@ -74,6 +74,9 @@ struct Framer {
     frames_valid: u64,
     /// Candidate frames refused while framing (Malformed or BadCrc); each costs its magic byte.
     rejected: u64,
+    /// Where each valid frame began in the byte stream (tests tell phantoms apart with it).
+    #[cfg(test)]
+    valid_starts: Vec<u64>,
 }
 
 impl Framer {
@@ -85,6 +88,8 @@ impl Framer {
             frame_bytes: 0,
             frames_valid: 0,
             rejected: 0,
+            #[cfg(test)]
+            valid_starts: Vec::new(),
         }
     }
 
@@ -155,6 +160,9 @@ impl Framer {
             }
             self.frames_valid += 1;
             self.frame_bytes += frame_len as u64;
+            #[cfg(test)]
+            self.valid_starts
+                .push(self.bytes_in - self.len as u64 + pos as u64);
             let frame = Frame {
                 sysid: avail[5],
                 msgid,
@@ -1498,6 +1506,8 @@ mod tests {
         time_usec: u64,
         sysid: u8,
         intact: bool,
+        /// Where the frame begins in the stream.
+        at: u64,
     }
 
     #[test]
@@ -1577,12 +1587,14 @@ mod tests {
                         false
                     }
                 };
+                let at = stream.len() as u64;
                 stream.extend(frame);
                 sent.push(Sent {
                     kind,
                     time_usec,
                     sysid,
                     intact,
+                    at,
                 });
             }
 
@@ -1632,9 +1644,14 @@ mod tests {
                 .collect();
             // A damaged frame passes its CRC by chance once in 65 536 (a changed length moves
             // the CRC); such a phantom may swallow intact frames, so then only the
-            // accounting above is checked.
+            // accounting above is checked. A phantom swallowing a frame of its own length
+            // leaves every count as it was (a million cases found some): where the valid
+            // frames began tells it apart.
+            let intact_at: Vec<u64> = sent.iter().filter(|s| s.intact).map(|s| s.at).collect();
             let no_phantom = |framer: &Framer, times: &[u64]| {
-                framer.frames_valid == intact && times.iter().all(|t| intact_times.contains(t))
+                framer.frames_valid == intact
+                    && framer.valid_starts == intact_at
+                    && times.iter().all(|t| intact_times.contains(t))
             };
             let got: Vec<u64> = states.iter().map(|o| o.time_usec).collect();
             if no_phantom(&bridge.framer, &got) {
