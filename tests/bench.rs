@@ -119,3 +119,69 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
     assert!(text.contains("Total count"));
     assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
 }
+
+#[test]
+fn bench_bridge_adds_the_round_trip_through_the_bridge_next_to_its_iceoryx2_twin() {
+    let dir = tempfile::tempdir().unwrap();
+    let (json, hgrm) = (dir.path().join("b.json"), dir.path().join("hgrm"));
+    let prefix = format!("hilbb{}_", std::process::id());
+    let o = Command::new(env!("CARGO_BIN_EXE_hil"))
+        .args(["bench", "--bridge", "--laws", "lqr", "--syncs", "lockstep"])
+        .args(["--waits", "hybrid", "--baselines", "none", "--quick"])
+        .args(["--iox2-prefix", &prefix, "--udp-port", "48700"])
+        .args([
+            "--json",
+            json.to_str().unwrap(),
+            "--hgrm",
+            hgrm.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for needle in [
+        "lqr/lockstep/hybrid/iceoryx2",
+        "lqr/lockstep/hybrid/bridge",
+        "bridge turnaround",
+        "bridge on CPU 0, vehicle on CPU 0",
+    ] {
+        assert!(out.contains(needle), "the table lacks {needle}:\n{out}");
+    }
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["settings"]["bridge_cpus"], serde_json::json!([0, 0]));
+    let cases = v["cases"].as_array().unwrap();
+    let names: Vec<&str> = cases.iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        ["lqr/lockstep/hybrid/iceoryx2", "lqr/lockstep/hybrid/bridge"]
+    );
+    let bridge = &cases[1];
+    assert_eq!(bridge["transport"], "bridge");
+    // --quick: 2 s at 1 kHz in lockstep, one sample per step (state 0 is not a round trip).
+    for h in [
+        "latency_ns",
+        "bridge_latency_ns",
+        "compute_ns",
+        "wake_late_ns",
+    ] {
+        assert!(
+            bridge[h]["count"].as_u64().unwrap() >= 1999,
+            "bridge row: {h} {}",
+            bridge[h]
+        );
+    }
+    assert!(bridge["loop_allocations"][0].is_u64() && bridge["loop_allocations"][1].is_u64());
+    assert_eq!(cases[0]["bridge_latency_ns"]["count"], 0);
+    let ratios = v["ratios"].as_array().unwrap();
+    assert_eq!(ratios.len(), 1);
+    assert_eq!(ratios[0]["baseline"], "lqr/lockstep/hybrid/bridge");
+    assert_eq!(ratios[0]["iceoryx2"], "lqr/lockstep/hybrid/iceoryx2");
+    for f in ["latency_ns", "bridge_latency_ns"] {
+        let path = hgrm.join(format!("lqr_lockstep_hybrid_bridge--{f}.hgrm"));
+        assert!(path.exists(), "no {}", path.display());
+    }
+}

@@ -110,7 +110,8 @@ fn ping_pong(prefix: &str, cpus: (usize, usize), n: u64) -> Result<Histogram<u64
     for i in 0..n + WARM_UP {
         let t0 = monotonic_ns();
         out.send(state(i)).map_err(floor_err)?;
-        let give_up = t0 + 1_000_000_000;
+        // Lost, not late: a loaded machine can hold a spinning thread off its core for a while.
+        let give_up = t0 + 10_000_000_000;
         loop {
             match inbox.receive().map_err(floor_err)? {
                 Some(c) if c.state_seq == i => break,

@@ -203,6 +203,15 @@ pub fn ratios(cases: &[CaseReport]) -> Vec<Ratio> {
     out
 }
 
+/// A ratio to one decimal, or two below 1 (`0.04`, not `0.0`).
+fn times(x: f64) -> String {
+    if x < 1.0 {
+        format!("{x:.2}")
+    } else {
+        format!("{x:.1}")
+    }
+}
+
 fn row(s: &mut String, label: &str, h: &LatencySummary) {
     let us = |ns: u64| ns as f64 / 1e3;
     if h.count == 0 {
@@ -353,8 +362,10 @@ pub fn table(r: &BenchReport) -> String {
         for x in &r.ratios {
             let _ = writeln!(
                 s,
-                "  {:<36} p50 {:>6.1}×   p99 {:>6.1}×",
-                x.baseline, x.p50, x.p99
+                "  {:<36} p50 {:>6}×   p99 {:>6}×",
+                x.baseline,
+                times(x.p50),
+                times(x.p99)
             );
         }
     }

@@ -48,40 +48,40 @@ pub struct BenchArgs {
     pub bridge: bool,
     /// `BRIDGE,VEHICLE` CPUs of the bridge rows (default: both on the plant's CPU; the
     /// controller keeps its own).
-    #[arg(long, value_name = "B,V", value_parser = bridge_cpus)]
+    #[arg(long, value_name = "B,V", value_parser = bridge_cpus, allow_hyphen_values = true)]
     pub bridge_cpus: Option<(usize, usize)>,
     /// Loop rate of both processes (Hz).
-    #[arg(long, default_value_t = 1000.0, value_name = "HZ", value_parser = rate)]
+    #[arg(long, default_value_t = 1000.0, value_name = "HZ", value_parser = rate, allow_hyphen_values = true)]
     pub rate: f64,
     /// Seconds per case.
-    #[arg(long, default_value_t = 10.0, value_name = "S", value_parser = super::process_args::seconds)]
+    #[arg(long, default_value_t = 10.0, value_name = "S", value_parser = super::process_args::seconds, allow_hyphen_values = true)]
     pub duration: f64,
     /// A short pass: 2 s per case.
     #[arg(long)]
     pub quick: bool,
     /// `PLANT,CONTROLLER` CPUs.
-    #[arg(long, default_value = "0,1", value_name = "P,C", value_parser = super::run::cpus)]
+    #[arg(long, default_value = "0,1", value_name = "P,C", value_parser = super::run::cpus, allow_hyphen_values = true)]
     pub cpus: (usize, usize),
     /// SCHED_FIFO at this priority (not for spinning cases while RT throttling is on).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99), allow_hyphen_values = true)]
     pub rt_priority: Option<i32>,
     /// Hold /dev/cpu_dma_latency open with this value (µs) in both processes.
-    #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..))]
+    #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..), allow_hyphen_values = true)]
     pub cpu_dma_latency: Option<i32>,
     /// Write every histogram's percentiles and the machine description here.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Write one HdrHistogram percentile-distribution file (.hgrm, µs) per histogram here.
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, value_name = "DIR", value_parser = super::output_dir)]
     pub hgrm: Option<PathBuf>,
     /// Draw latency against percentile, one line per case.
-    #[arg(long, value_name = "FILE.png")]
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
     /// The iceoryx2 domain of the benchmark.
     #[arg(long, default_value = "hil_bench_", value_name = "PREFIX")]
     pub iox2_prefix: String,
     /// UDP ports used from here (two per case).
-    #[arg(long, default_value_t = 47900, value_name = "PORT")]
+    #[arg(long, default_value_t = 47900, value_name = "PORT", value_parser = clap::value_parser!(u16).range(1..65535), allow_hyphen_values = true)]
     pub udp_port: u16,
 }
 
@@ -123,10 +123,29 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         .cloned()
         .collect();
     let mut cases = matrix(&args.laws, &args.syncs, &args.waits, &baselines);
+    let bridge_cpus = args.bridge_cpus.unwrap_or((args.cpus.0, args.cpus.0));
     if args.bridge
         && let Some(law) = args.laws.first()
     {
+        // The bridge waits for each command with --wait as the controller waits for each State:
+        // two spinners on one core hand over only when the scheduler preempts one (ms).
+        if bridge_cpus.0 == args.cpus.1 && args.waits.iter().any(|w| w == "spin") {
+            return Err(input(anyhow!(
+                "--bridge-cpus {},{}: the bridge on the controller's CPU with --waits spin: both \
+                 would spin on one core; give the bridge another CPU",
+                bridge_cpus.0,
+                bridge_cpus.1
+            )));
+        }
         cases = with_bridge(cases, law, &args.waits);
+    }
+    let last_port = usize::from(args.udp_port) + 2 * cases.len().max(1) - 1;
+    if last_port > usize::from(u16::MAX) {
+        return Err(input(anyhow!(
+            "--udp-port {}: {} cases need ports up to {last_port}, past 65535",
+            args.udp_port,
+            cases.len()
+        )));
     }
     let exe = std::env::current_exe().map_err(runtime)?;
     let opts = BenchOptions {
@@ -135,7 +154,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             rate_hz: args.rate,
             duration_s: duration,
             cpus: args.cpus,
-            bridge_cpus: args.bridge_cpus.unwrap_or((args.cpus.0, args.cpus.0)),
+            bridge_cpus,
             rt_priority: args.rt_priority,
             cpu_dma_latency: args.cpu_dma_latency,
             prefix: args.iox2_prefix.clone(),
