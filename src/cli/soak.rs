@@ -313,8 +313,8 @@ struct RoleFigures {
     peak_rss_kib: u64,
     /// Largest RSS growth of one instance from 3 s after its start to its end.
     max_rss_growth_kib: i64,
-    /// Of the instances that ended on SIGINT: log rows written against the rows their steps
-    /// call for; and of the killed ones, the logs that carry an end record written for them.
+    /// Of the instances that ended on SIGINT: the rows their steps call for (every 10th step)
+    /// that are not in their logs.
     log_rows_missing_after_sigint: Option<u64>,
 }
 
