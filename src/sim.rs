@@ -93,13 +93,7 @@ pub fn run(flight: &Flight, record_every: Option<u64>) -> Result<SimOutcome, Sim
         }
         stats.record(t, plant.state(), &r, plant.rotor_speeds());
         if record_every.is_some() && k.is_multiple_of(decimate) {
-            rows.push(RunRow {
-                t,
-                state: *plant.state(),
-                reference: [r.p[0], r.p[1], r.p[2], r.psi],
-                u: *plant.inputs(),
-                w: *plant.rotor_speeds(),
-            });
+            rows.push(plant.log_row(&r));
         }
         if plant.has_diverged() {
             stats.diverged(t);

@@ -15,11 +15,11 @@ use hil_common::log_writer::spawn_writer;
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::reference::Reference;
 use hil_common::report::{FlightSummary, histogram_map};
-use hil_common::runlog::{RunLogError, RunRow};
+use hil_common::runlog::RunLogError;
 use hil_common::shutdown::Shutdown;
 use hil_common::sync::SyncMode;
 use hil_common::timing::Timing;
-use hil_plant::node::LogOptions;
+use hil_plant::node::{LogOptions, record_step};
 use hil_plant::plant::{Plant, PlantError, PlantOptions};
 use hil_plant::{Disturbance, Params, state};
 use serde::Serialize;
@@ -234,27 +234,8 @@ impl Vehicle<'_> {
     }
 
     fn record(&mut self) -> bool {
-        let t = self.plant.time();
-        let r = self.opts.reference.sample(t);
-        self.stats
-            .record(t, self.plant.state(), &r, self.plant.rotor_speeds());
-        if let Some(rows) = &mut self.rows {
-            rows.push(
-                self.plant.steps(),
-                RunRow {
-                    t,
-                    state: *self.plant.state(),
-                    reference: [r.p[0], r.p[1], r.p[2], r.psi],
-                    u: *self.plant.inputs(),
-                    w: *self.plant.rotor_speeds(),
-                },
-            );
-        }
-        if self.plant.has_diverged() {
-            self.stats.diverged(t);
-            return true;
-        }
-        false
+        let r = self.opts.reference.sample(self.plant.time());
+        record_step(&self.plant, &r, &mut self.stats, self.rows.as_mut())
     }
 
     /// Waits for a command `wanted` accepts, up to the peer timeout.

@@ -28,7 +28,7 @@ use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::reference::{RefSample, Reference};
 use hil_common::report::{FlightSummary, ProcessFigures, histogram_map};
 use hil_common::rt::{self, RtError, RtRequest};
-use hil_common::runlog::{RunLogError, RunRow};
+use hil_common::runlog::RunLogError;
 use hil_common::shutdown::Shutdown;
 use hil_common::sync::SyncMode;
 use hil_common::timing::Timing;
@@ -235,6 +235,27 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
     /// Used when no pacer runs (lockstep flat out).
     period: LatencyHistogram,
     step_time: LatencyHistogram,
+}
+
+/// Records the plant's current step: the flight figures, the log row (if logging) and a
+/// divergence; true if the flight has blown up. Shared by every process that runs a plant.
+#[inline]
+pub fn record_step(
+    plant: &Plant,
+    r: &RefSample,
+    stats: &mut FlightStats,
+    rows: Option<&mut RowSink>,
+) -> bool {
+    let t = plant.time();
+    stats.record(t, plant.state(), r, plant.rotor_speeds());
+    if let Some(rows) = rows {
+        rows.push(plant.steps(), plant.log_row(r));
+    }
+    if plant.has_diverged() {
+        stats.diverged(t);
+        return true;
+    }
+    false
 }
 
 /// Runs the plant process until the flight ends, a signal arrives or the peer fails.
@@ -483,26 +504,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     /// [`Loop::record`] with the reference at the current time already sampled.
     #[inline]
     fn record_with(&mut self, r: &RefSample) -> bool {
-        let t = self.plant.time();
-        self.stats
-            .record(t, self.plant.state(), r, self.plant.rotor_speeds());
-        if let Some(rows) = &mut self.rows {
-            rows.push(
-                self.plant.steps(),
-                RunRow {
-                    t,
-                    state: *self.plant.state(),
-                    reference: [r.p[0], r.p[1], r.p[2], r.psi],
-                    u: *self.plant.inputs(),
-                    w: *self.plant.rotor_speeds(),
-                },
-            );
-        }
-        if self.plant.has_diverged() {
-            self.stats.diverged(t);
-            return true;
-        }
-        false
+        record_step(&self.plant, r, &mut self.stats, self.rows.as_mut())
     }
 
     /// The lockstep loop. Returns how it ended and the loop's allocations.

@@ -164,6 +164,18 @@ impl Plant {
         &self.inputs
     }
 
+    /// The run-log row of the current step, against the reference `r` sampled at its time.
+    #[inline]
+    pub fn log_row(&self, r: &hil_common::reference::RefSample) -> hil_common::runlog::RunRow {
+        hil_common::runlog::RunRow {
+            t: self.time(),
+            state: self.state,
+            reference: [r.p[0], r.p[1], r.p[2], r.psi],
+            u: self.inputs,
+            w: self.omega,
+        }
+    }
+
     /// The nominal parameters (what the controller is told).
     pub fn params(&self) -> &Params {
         &self.params
