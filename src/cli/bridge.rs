@@ -61,6 +61,23 @@ fn origin(s: &str) -> Result<Origin, String> {
     s.parse::<Origin>().map_err(|e| e.to_string())
 }
 
+/// The wire both ends of a bridge speak over, and how.
+#[derive(Debug, Args)]
+pub struct WireArgs {
+    /// `udp://HOST:PORT` (the peer listens), `udp-listen://HOST:PORT` (we listen),
+    /// `serial:///dev/ttyX?baud=921600`.
+    #[arg(long, value_name = "URL")]
+    pub link: String,
+    /// Local address for `udp://` (only 127.0.0.1 unless told).
+    #[arg(long, value_name = "ADDR")]
+    pub bind: Option<SocketAddr>,
+    #[arg(long, value_enum, default_value = "mavlink")]
+    pub protocol: ProtocolArg,
+    /// Flat-earth origin of HIL_STATE_QUATERNION positions: `LAT,LON,ALT`.
+    #[arg(long, value_name = "LAT,LON,ALT", value_parser = origin, default_value = "47.397742,8.545594,488.0", allow_hyphen_values = true)]
+    pub origin: Origin,
+}
+
 /// Take the plant's place on the iceoryx2 topics and connect them to a real vehicle or an
 /// external simulator over MAVLink HIL or ArduPilot's SITL JSON, by UDP or a serial port.
 #[derive(Debug, Args)]
@@ -73,15 +90,8 @@ pub struct BridgeArgs {
     pub flight: FlightArgs,
     #[command(flatten)]
     pub run: RunArgs,
-    /// `udp://HOST:PORT` (the peer listens), `udp-listen://HOST:PORT` (we listen),
-    /// `serial:///dev/ttyX?baud=921600`.
-    #[arg(long, value_name = "URL")]
-    pub link: String,
-    /// Local address for `udp://` (only 127.0.0.1 unless told).
-    #[arg(long, value_name = "ADDR")]
-    pub bind: Option<SocketAddr>,
-    #[arg(long, value_enum, default_value = "mavlink")]
-    pub protocol: ProtocolArg,
+    #[command(flatten)]
+    pub wire: WireArgs,
     /// No fresh RotorCommand for this long: motors off, disarmed. Default: 3 control periods
     /// (free), 100ms (lockstep).
     #[arg(long, value_name = "DURATION", value_parser = duration, allow_hyphen_values = true)]
@@ -92,9 +102,6 @@ pub struct BridgeArgs {
     /// Accept only this MAVLink system id, 1-255 (default: the first one heard).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..), allow_hyphen_values = true)]
     pub peer_sysid: Option<u8>,
-    /// Flat-earth origin of HIL_STATE_QUATERNION positions: `LAT,LON,ALT`.
-    #[arg(long, value_name = "LAT,LON,ALT", value_parser = origin, default_value = "47.397742,8.545594,488.0", allow_hyphen_values = true)]
-    pub origin: Origin,
     /// Print only the report, as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -112,9 +119,9 @@ pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
     let opts = BridgeOptions {
         topics: args.run.topics(),
         ipc: args.run.ipc(),
-        link: args.link.clone(),
-        bind: args.bind,
-        protocol: args.protocol.into(),
+        link: args.wire.link.clone(),
+        bind: args.wire.bind,
+        protocol: args.wire.protocol.into(),
         sync,
         wait: args.run.wait.into(),
         control_rate_hz: control_rate,
@@ -122,7 +129,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
         cmd_timeout,
         state_timeout: args.state_timeout,
         peer_sysid: args.peer_sysid,
-        origin: args.origin,
+        origin: args.wire.origin,
         duration_s: Some(flight.timing.duration_s),
         peer_timeout: args.run.peer_timeout(),
         export_histograms: args.run.histograms,
@@ -153,17 +160,11 @@ pub struct VehicleArgs {
     pub flight: FlightArgs,
     #[command(flatten)]
     pub run: RunArgs,
-    #[arg(long, value_name = "URL")]
-    pub link: String,
-    #[arg(long, value_name = "ADDR")]
-    pub bind: Option<SocketAddr>,
-    #[arg(long, value_enum, default_value = "mavlink")]
-    pub protocol: ProtocolArg,
+    #[command(flatten)]
+    pub wire: WireArgs,
     /// MAVLink: send ODOMETRY (LOCAL_NED / BODY_FRD) instead of HIL_STATE_QUATERNION.
     #[arg(long)]
     pub odometry: bool,
-    #[arg(long, value_name = "LAT,LON,ALT", value_parser = origin, default_value = "47.397742,8.545594,488.0", allow_hyphen_values = true)]
-    pub origin: Origin,
     /// Write the run log (the CSV of `hil sim`) here.
     #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
@@ -180,9 +181,9 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
     // same bad ones.
     args.run.ipc().config().map_err(input)?;
     let opts = VehicleOptions {
-        link: args.link.clone(),
-        bind: args.bind,
-        protocol: args.protocol.into(),
+        link: args.wire.link.clone(),
+        bind: args.wire.bind,
+        protocol: args.wire.protocol.into(),
         sync: args.run.sync.into(),
         wait: args.run.wait.into(),
         params: flight.config.params,
@@ -190,7 +191,7 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
         reference: flight.reference,
         timing: flight.timing,
         law: flight.law.to_string(),
-        origin: args.origin,
+        origin: args.wire.origin,
         odometry: args.odometry,
         log: args.out.clone().map(|path| LogOptions {
             path,
