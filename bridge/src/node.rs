@@ -406,6 +406,8 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
         let period = (1e9 / self.opts.control_rate_hz).round() as u64;
         let mut next_send = monotonic_ns() + period;
         let mut next_heartbeat = monotonic_ns();
+        // What the last HEARTBEAT said: a change of arming is told at once, not up to 1 s late.
+        let mut told_armed = false;
         let mut next_lost_send = 0u64;
         let lockstep = self.opts.sync == SyncMode::Lockstep;
         let state_timeout = self.opts.state_timeout.as_nanos() as u64;
@@ -423,8 +425,9 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
                 }
                 next_start = now + 50_000_000;
             }
-            if now >= next_heartbeat {
-                self.codec.heartbeat(self.armed(), &mut self.out);
+            if now >= next_heartbeat || self.armed() != told_armed {
+                told_armed = self.armed();
+                self.codec.heartbeat(told_armed, &mut self.out);
                 if !self.out.is_empty() {
                     self.wire.send(&self.out)?;
                 }
