@@ -260,10 +260,12 @@ fn fifo(opts: &RunOptions, case: &Case) -> bool {
 
 /// The real-time options of `hil plant` and `hil controller` in `case`, but the CPU.
 fn rt_args(opts: &RunOptions, fifo: bool) -> Vec<String> {
-    let mut rt: Vec<String> = Vec::new();
-    if let (true, Some(p)) = (fifo, opts.rt_priority) {
-        rt.extend(["--rt-priority".into(), p.to_string()]);
-    }
+    // The processes ask for SCHED_FIFO by default (`auto`): a case asks for it by name or not
+    // at all, so that every case runs as its settings say.
+    let mut rt: Vec<String> = match (fifo, opts.rt_priority) {
+        (true, Some(p)) => vec!["--rt-priority".into(), p.to_string()],
+        _ => vec!["--rt-priority".into(), "off".into()],
+    };
     if let Some(d) = opts.cpu_dma_latency {
         rt.extend(["--cpu-dma-latency".into(), d.to_string()]);
     }

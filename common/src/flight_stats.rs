@@ -88,6 +88,11 @@ impl FlightStats {
         self.diverged_at.get_or_insert(t);
     }
 
+    /// ‖p − p_ref‖ at the last step recorded (NaN before the first).
+    pub fn last_error(&self) -> f64 {
+        self.last_error
+    }
+
     pub fn has_diverged(&self) -> bool {
         self.diverged_at.is_some()
     }

@@ -5,6 +5,7 @@ pub mod alloc_count;
 pub mod clock;
 pub mod events;
 pub mod flight_stats;
+pub mod freshness;
 pub mod histogram;
 pub mod ipc;
 pub mod link;

@@ -46,6 +46,26 @@ pub struct ProcessFigures {
     pub stale_commands: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stale_states: Option<u64>,
+    /// Plant: control ticks at which no fresh command had come (the last one held).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub late_commands: Option<u64>,
+    /// Controller: ticks (free) with no new State, or requested States skipped unanswered
+    /// because a newer one had come (triggered).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub late_states: Option<u64>,
+    /// Time between two fresh samples from the peer (plant: commands; controller: States).
+    pub gap_ns: LatencySummary,
+    /// The longest time without a fresh sample from the peer (ns).
+    pub longest_gap_ns: u64,
+    /// The watchdog: a silence longer than this is a lost peer (ns).
+    pub lost_timeout_ns: u64,
+    /// Controller: times the plant was lost (silent past the timeout). The plant's is its
+    /// failsafe entries.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peer_lost: Option<u64>,
+    /// How many events of each kind the process had (`failsafe_entered`, `stale`, ...): the
+    /// same as its events output holds, and its human log told at most once a second.
+    pub events: std::collections::BTreeMap<String, u64>,
     /// Samples from another process refused (non-finite or out of range).
     pub rejected_samples: u64,
     /// Samples lost, found by gaps in the sequence numbers.

@@ -49,6 +49,9 @@ pub struct RtRequest {
     pub cpu: Option<usize>,
     /// Run the calling thread under `SCHED_FIFO` at this priority (1..=99).
     pub rt_priority: Option<i32>,
+    /// `rt_priority` was not asked for by name but chosen by default (`--rt-priority auto`):
+    /// a refusal is then the expected outcome of an unprivileged process, told at `info`.
+    pub rt_priority_auto: bool,
     /// Lock all current and future memory of the process (`MCL_CURRENT | MCL_FUTURE`), so the
     /// loop never waits for a page fault. Needs root/`CAP_IPC_LOCK` or a large enough
     /// `RLIMIT_MEMLOCK`.
@@ -93,6 +96,9 @@ pub struct RtItem {
     pub granted: bool,
     /// What was done, or why it was refused.
     pub detail: String,
+    /// Asked for by default, not by name (`--rt-priority auto`).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub auto: bool,
 }
 
 /// What [`apply`] obtained. Keep it alive while the loop runs: it holds the
@@ -106,10 +112,11 @@ pub struct RtGrant {
 }
 
 impl RtGrant {
-    /// Logs each item once: `info` if granted, `warn` if refused.
+    /// Logs each item once: `info` if granted or chosen by default, `warn` if asked for by name
+    /// and refused.
     pub fn log(&self) {
         for item in &self.items {
-            if item.granted {
+            if item.granted || item.auto {
                 tracing::info!(
                     "rt: {} {}: granted ({})",
                     item.setting,
@@ -197,6 +204,13 @@ pub fn apply(req: &RtRequest) -> Result<RtGrant, RtError> {
     // work on a small machine.
     if let Some(prio) = req.rt_priority {
         let mut item = set_fifo(prio);
+        item.auto = req.rt_priority_auto;
+        if item.auto && !item.granted {
+            item.detail.push_str(
+                " (--rt-priority auto: SCHED_FIFO needs root, CAP_SYS_NICE or an RLIMIT_RTPRIO; \
+                 the loop runs at normal priority)",
+            );
+        }
         if req.wait == WaitStrategy::Spin && runtime_us.is_none() {
             item.detail
                 .push_str("; RT throttling state unknown (sched_rt_runtime_us unreadable)");
@@ -215,6 +229,7 @@ fn pin_to_cpu(cpu: usize) -> RtItem {
         requested: cpu.to_string(),
         granted: false,
         detail,
+        auto: false,
     };
     // core_affinity indexes a fixed-size cpu_set_t and panics beyond it.
     if cpu >= libc::CPU_SETSIZE as usize {
@@ -232,6 +247,7 @@ fn pin_to_cpu(cpu: usize) -> RtItem {
             requested: cpu.to_string(),
             granted: true,
             detail: format!("pinned to core {cpu}"),
+            auto: false,
         }
     } else {
         // set_for_current returns right after sched_setaffinity, so errno is still its own.
@@ -259,6 +275,7 @@ fn set_fifo(prio: i32) -> RtItem {
         requested: prio.to_string(),
         granted,
         detail,
+        auto: false,
     }
 }
 
@@ -275,6 +292,7 @@ fn lock_memory() -> RtItem {
         requested: "MCL_CURRENT|MCL_FUTURE".to_owned(),
         granted,
         detail,
+        auto: false,
     }
 }
 
@@ -308,6 +326,7 @@ fn set_timer_slack(ns: u64) -> RtItem {
         requested: format!("{ns} ns"),
         granted,
         detail,
+        auto: false,
     }
 }
 
@@ -320,6 +339,7 @@ fn hold_cpu_dma_latency(us: i32) -> (RtItem, Option<File>) {
             requested,
             granted: false,
             detail: "a latency cannot be negative".to_owned(),
+            auto: false,
         };
         return (item, None);
     }
@@ -335,6 +355,7 @@ fn hold_cpu_dma_latency(us: i32) -> (RtItem, Option<File>) {
                 requested,
                 granted: true,
                 detail: format!("{CPU_DMA_LATENCY_PATH} held at {us} us while the grant lives"),
+                auto: false,
             },
             Some(file),
         ),
@@ -344,6 +365,7 @@ fn hold_cpu_dma_latency(us: i32) -> (RtItem, Option<File>) {
                 requested,
                 granted: false,
                 detail: format!("{CPU_DMA_LATENCY_PATH}: {}", io_error_text(&e)),
+                auto: false,
             },
             None,
         ),
@@ -363,6 +385,7 @@ fn prefault_stack(bytes: usize) -> RtItem {
         requested: format!("{bytes} bytes"),
         granted: true,
         detail,
+        auto: false,
     }
 }
 

@@ -2,6 +2,7 @@
 
 use std::fmt;
 use std::str::FromStr;
+use std::time::Duration;
 
 use serde::Serialize;
 use thiserror::Error;
@@ -49,4 +50,22 @@ impl FromStr for SyncMode {
             .find(|m| m.name() == s)
             .ok_or_else(|| UnknownSyncMode(s.to_owned()))
     }
+}
+
+/// How long a free or triggered loop goes without a fresh sample from its peer before the peer
+/// counts as lost (the plant's failsafe, the controller's "plant lost"): 50 ms.
+///
+/// A sample that merely misses its tick is *late*, not lost: the plant holds the last command
+/// (zero-order hold) and the controller the last State, as they would anyway between ticks. What
+/// separates the two is what a non-real-time Linux does to a loop: measured on the 2-core VM
+/// (`hil run`, 30 s runs, see docs/two-processes.md), the gaps between fresh commands are one
+/// period at p99, and the host's stalls of 4 to 20 ms come a few times a minute; 50 ms is above
+/// every stall seen there, and still short beside a quadrotor's dynamics (its slowest pole is
+/// about 1 s), so that a dead peer is found quickly.
+pub const LOST_TIMEOUT: Duration = Duration::from_millis(50);
+
+/// The watchdog of a free or triggered loop when none is given: [`LOST_TIMEOUT`], or three
+/// control periods if they are longer (a slow control rate).
+pub fn default_lost_timeout(control_period_ns: u64) -> Duration {
+    LOST_TIMEOUT.max(Duration::from_nanos(3 * control_period_ns))
 }

@@ -6,17 +6,18 @@
 //!   answers the newest requested one at once.
 //! * `free`: its own real-time loop at the control rate, answering the newest State.
 //!
-//! A State older than `state_timeout` is stale: it is counted, no command is sent (so the
-//! plant's watchdog sees the silence), and the plant is reported lost until States come back.
-//! The controller stops on the plant's end of run, once it has answered a State at or past its
-//! own `--duration`, on a signal, or with an error when the plant stays silent longer than
-//! `peer_timeout`.
+//! A tick (free) with no new State is *late*: counted, nothing is sent, the plant holds the last
+//! command. Only no fresh State for `state_timeout` makes the plant *lost* (never before its
+//! first State); a State older than that is stale: counted, not answered. The controller stops
+//! on the plant's end of run, once it has answered a State at or past its own `--duration`, on a
+//! signal, or with an error when the plant stays silent longer than `peer_timeout`.
 
 use std::time::Duration;
 
 use hil_common::alloc_count;
 use hil_common::clock::monotonic_ns;
-use hil_common::events::{EventSink, LoopEvent, spawn_logger};
+use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
+use hil_common::freshness::Freshness;
 use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
@@ -46,7 +47,8 @@ pub struct ControllerNodeOptions {
     pub wait: WaitStrategy,
     pub rt: RtRequest,
     pub timing: Timing,
-    /// A State older than this is stale (free and triggered).
+    /// No fresh State for this long: the plant is lost; a State older than this is stale (free
+    /// and triggered).
     pub state_timeout: Duration,
     /// How long to wait for the plant to appear, and the longest silence tolerated after.
     pub peer_timeout: Duration,
@@ -171,10 +173,14 @@ struct Loop<'a, L: Link<RotorCommand, StateMsg>> {
     step_time: LatencyHistogram,
     last_answer_ns: Option<u64>,
     last_sim_time: f64,
-    /// When the last admitted State was read, and whether the plant counts as lost.
-    last_state_ns: u64,
+    /// Fresh States: late ticks, gaps, and when the last one was read.
+    states: Freshness,
+    /// When the loop started waiting for States (the peer timeout before the first one).
+    waiting_since_ns: u64,
     last_step: u64,
     lost: bool,
+    lost_count: u64,
+    next_status_ns: u64,
 }
 
 /// Runs the controller process until the plant ends the run, a signal arrives or the plant is
@@ -242,9 +248,12 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
         step_time: LatencyHistogram::new(),
         last_answer_ns: None,
         last_sim_time: f64::NAN,
-        last_state_ns: 0,
+        states: Freshness::new(),
+        waiting_since_ns: 0,
         last_step: 0,
         lost: false,
+        lost_count: 0,
+        next_status_ns: 0,
     };
     let waited = lp.wait_for_plant()?;
     let grant = rt::apply(&opts.rt)?;
@@ -252,7 +261,7 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
     let mut pacer = Pacer::new(PacerConfig::new(opts.timing.control_period_ns(), opts.wait))?;
     let switches_before = hil_common::clock::thread_context_switches();
     let outcome = if waited {
-        lp.last_state_ns = monotonic_ns();
+        lp.waiting_since_ns = monotonic_ns();
         match opts.sync {
             SyncMode::Free => lp.free(&mut pacer),
             SyncMode::Lockstep | SyncMode::Triggered => lp.on_states(),
@@ -261,6 +270,7 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
         Ok(("signal", None))
     };
     let (ended, allocations) = outcome?;
+    let events = logger.finish();
     let paced = opts.sync == SyncMode::Free;
     let ps = pacer.stats();
     let (wake, period, step) = if paced {
@@ -281,6 +291,13 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
         latency_ns: None,
         stale_commands: None,
         stale_states: Some(lp.c.stale),
+        late_commands: None,
+        late_states: Some(lp.states.late()),
+        gap_ns: lp.states.gaps().summary(),
+        longest_gap_ns: lp.states.longest_gap(monotonic_ns()),
+        lost_timeout_ns: opts.state_timeout.as_nanos() as u64,
+        peer_lost: Some(lp.lost_count),
+        events,
         rejected_samples: lp.c.rejected,
         dropped_samples: lp.c.dropped,
         failsafe_entries: None,
@@ -301,6 +318,7 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
         histograms: opts.export_histograms.then(|| {
             histogram_map(&[
                 ("compute_ns", &lp.compute),
+                ("gap_ns", lp.states.gaps()),
                 ("wake_late_ns", wake),
                 ("period_ns", period),
                 ("step_ns", step),
@@ -308,7 +326,6 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
         }),
     };
     let last_sim_time = lp.last_sim_time;
-    logger.finish();
     drop(lp.rows.take());
     drop(lp);
     drop(grant);
@@ -399,33 +416,39 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
         Ok(())
     }
 
-    /// The States have started again after the plant was lost.
+    /// A fresh State from the plant, read at `now`.
     #[inline]
     fn heard_from_plant(&mut self, s: &StateMsg, now: u64) {
         if self.lost {
             self.events.emit(LoopEvent::PeerBack {
                 peer: "plant",
-                silent_ns: now.saturating_sub(self.last_state_ns),
+                silent_ns: self.states.gap(now),
             });
             self.lost = false;
         }
-        self.last_state_ns = now;
+        self.states.fresh(now);
         self.last_step = s.step;
     }
 
-    /// Silence from the plant: stale past `state_timeout`, an error past `peer_timeout`.
+    /// Silence from the plant: lost past `state_timeout` (once it has sent a State), an error
+    /// past `peer_timeout`.
     #[inline]
     fn check_silence(&mut self, now: u64) -> Result<(), ControllerNodeError> {
-        let silent = now.saturating_sub(self.last_state_ns);
+        let silent = if self.states.started() {
+            self.states.gap(now)
+        } else {
+            now.saturating_sub(self.waiting_since_ns)
+        };
         if silent > self.opts.peer_timeout.as_nanos() as u64 {
             return Err(ControllerNodeError::PlantLost {
                 silent_s: silent as f64 / 1e9,
                 last_step: self.last_step,
             });
         }
-        if !self.lost && silent > self.opts.state_timeout.as_nanos() as u64 {
+        if self.states.started() && !self.lost && silent > self.opts.state_timeout.as_nanos() as u64
+        {
             self.lost = true;
-            self.c.stale += 1;
+            self.lost_count += 1;
             self.events.emit(LoopEvent::PeerLost {
                 peer: "plant",
                 silent_ns: silent,
@@ -433,6 +456,39 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
             });
         }
         Ok(())
+    }
+
+    /// Every [`STATUS_EVERY_NS`]: the loop's figures so far, for whoever watches the events.
+    #[inline]
+    fn status(&mut self, now: u64, overruns: u64) {
+        if now < self.next_status_ns {
+            return;
+        }
+        self.next_status_ns = now + STATUS_EVERY_NS;
+        self.events.emit(LoopEvent::Status(Status {
+            sim_time: self.last_sim_time,
+            steps: self.seq,
+            overruns,
+            late: self.states.late(),
+            longest_gap_ns: self.states.longest_gap(now),
+            stale: self.c.stale,
+            rejected: self.c.rejected,
+            failsafe: self.lost,
+            failsafe_entries: self.lost_count,
+            commands_applied: 0,
+            position_error_m: None,
+            z_m: None,
+        }));
+    }
+
+    /// A State that is not answered because it is older than `state_timeout`.
+    #[inline]
+    fn too_old(&mut self) {
+        self.c.stale += 1;
+        self.events.emit(LoopEvent::Stale {
+            what: "State (too old)",
+            total: self.c.stale,
+        });
     }
 
     fn done(&self, s: &StateMsg) -> bool {
@@ -467,16 +523,25 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
             let mut s = match got {
                 Waited::Got(s) => s,
                 Waited::TimedOut => {
-                    self.check_silence(monotonic_ns())?;
+                    let now = monotonic_ns();
+                    self.check_silence(now)?;
+                    self.status(now, 0);
                     continue;
                 }
                 Waited::Interrupted => return Ok(("signal", Some(alloc_count::disarm()))),
             };
             if !lockstep {
                 // Triggered: skip to the newest State already there (newest-sample semantics).
+                // A requested State skipped unanswered missed its tick: late, or stale if it
+                // was already too old to answer.
                 while let Some(next) = self.link.receive()? {
                     if self.c.admit(&next, &mut self.events) {
-                        s = next;
+                        let skipped = std::mem::replace(&mut s, next);
+                        if monotonic_ns().saturating_sub(skipped.publish_ns) > window {
+                            self.too_old();
+                        } else if skipped.flags & flags::REQUEST != 0 {
+                            self.states.late_tick();
+                        }
                     }
                 }
             }
@@ -493,7 +558,7 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
                 self.last_answer_ns = Some(read_ns);
                 self.step_time.record(monotonic_ns() - read_ns);
             } else if !fresh {
-                self.c.stale += 1;
+                self.too_old();
             }
             if self.done(&s) {
                 let ended = if s.flags & flags::END_OF_RUN != 0 {
@@ -503,6 +568,7 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
                 };
                 return Ok((ended, Some(alloc_count::disarm())));
             }
+            self.status(read_ns, 0);
         }
     }
 
@@ -513,21 +579,10 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
     ) -> Result<(&'static str, Option<u64>), ControllerNodeError> {
         let stale_ns = self.opts.state_timeout.as_nanos() as u64;
         let mut answered: Option<(u64, u64)> = None;
-        // One status line a second.
-        let status_every = (self.opts.timing.control_rate_hz.round() as u64).max(1);
-        let mut ticks = 0u64;
         pacer.start();
         alloc_count::arm();
         loop {
             let now = pacer.wait().woke_ns;
-            ticks += 1;
-            if ticks.is_multiple_of(status_every) {
-                self.events.emit(LoopEvent::Status {
-                    steps: self.seq,
-                    overruns: pacer.stats().overruns,
-                    failsafe_entries: None,
-                });
-            }
             let mut newest: Option<StateMsg> = None;
             while let Some(s) = self.link.receive()? {
                 if self.c.admit(&s, &mut self.events) {
@@ -536,11 +591,7 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
                     if let Some(old) = newest.replace(s)
                         && monotonic_ns().saturating_sub(old.publish_ns) > stale_ns
                     {
-                        self.c.stale += 1;
-                        self.events.emit(LoopEvent::Stale {
-                            what: "State (too old)",
-                            total: self.c.stale,
-                        });
+                        self.too_old();
                     }
                 }
             }
@@ -548,11 +599,7 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
                 let read_ns = monotonic_ns();
                 self.heard_from_plant(&s, read_ns);
                 if read_ns.saturating_sub(s.publish_ns) > stale_ns {
-                    self.c.stale += 1;
-                    self.events.emit(LoopEvent::Stale {
-                        what: "State (too old)",
-                        total: self.c.stale,
-                    });
+                    self.too_old();
                 } else if answered != Some((s.session, s.seq)) {
                     self.answer(&s, read_ns)?;
                     answered = Some((s.session, s.seq));
@@ -567,8 +614,13 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
                     return Ok((ended, Some(alloc_count::disarm())));
                 }
             } else {
+                // No new State this tick: the plant holds the last command.
+                if self.states.started() {
+                    self.states.late_tick();
+                }
                 self.check_silence(now)?;
             }
+            self.status(now, pacer.stats().overruns);
             pacer.finish_step();
             if self.shutdown.requested() {
                 return Ok(("signal", Some(alloc_count::disarm())));
@@ -577,7 +629,9 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
     }
 }
 
-/// The default state timeout: three control periods (at least 1 ms).
-pub fn default_state_timeout(timing: &Timing, _wait: WaitStrategy) -> Duration {
-    Duration::from_nanos((3 * timing.control_period_ns()).max(1_000_000))
+/// The default state timeout: the free and triggered loops' watchdog
+/// ([`hil_common::sync::default_lost_timeout`]), so the controller's "plant lost" follows the
+/// same rule as the plant's failsafe.
+pub fn default_state_timeout(timing: &Timing) -> Duration {
+    hil_common::sync::default_lost_timeout(timing.control_period_ns())
 }

@@ -16,8 +16,9 @@ use std::time::Duration;
 
 use hil_common::alloc_count;
 use hil_common::clock::monotonic_ns;
-use hil_common::events::{EventSink, LoopEvent, spawn_logger};
+use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
 use hil_common::flight_stats::FlightStats;
+use hil_common::freshness::Freshness;
 use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
@@ -82,7 +83,8 @@ pub struct PlantNodeOptions {
     pub timing: Timing,
     /// The law the controller flies, for the summary.
     pub law: String,
-    /// No fresh command for this long: failsafe (free, triggered) or an error (lockstep).
+    /// No fresh command for this long: the controller is lost, failsafe (free, triggered), or an
+    /// error (lockstep). A command that only misses its tick is late, held, and counted.
     pub cmd_timeout: Duration,
     pub failsafe: FailsafeMode,
     /// How long to wait for the controller to appear.
@@ -156,6 +158,8 @@ struct Counters {
     failsafe_entries: u64,
     failsafe_exits: u64,
     longest_failsafe_ns: u64,
+    /// Fresh commands applied to the body.
+    applied: u64,
     last_cmd_session: u64,
     last_cmd_seq: Option<u64>,
 }
@@ -235,6 +239,11 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
     /// Used when no pacer runs (lockstep flat out).
     period: LatencyHistogram,
     step_time: LatencyHistogram,
+    /// Fresh commands: late ticks, gaps.
+    commands: Freshness,
+    /// Whether the plant is in failsafe now.
+    failsafe: bool,
+    next_status_ns: u64,
 }
 
 /// Records the plant's current step: the flight figures, the log row (if logging) and a
@@ -330,6 +339,9 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         latency: LatencyHistogram::new(),
         period: LatencyHistogram::new(),
         step_time: LatencyHistogram::new(),
+        commands: Freshness::new(),
+        failsafe: false,
+        next_status_ns: 0,
     };
     let mut pacer = Pacer::new(PacerConfig::new(opts.timing.period_ns(), opts.wait))?;
     let started = monotonic_ns();
@@ -352,6 +364,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     let paced = opts.sync != SyncMode::Lockstep || opts.realtime;
     let ps = pacer.stats();
     let steps = lp.plant.steps();
+    let events = logger.finish();
     let (period, step) = if paced {
         (&ps.period, &ps.step)
     } else {
@@ -370,6 +383,13 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         latency_ns: Some(lp.latency.summary()),
         stale_commands: Some(lp.c.stale),
         stale_states: None,
+        late_commands: Some(lp.commands.late()),
+        late_states: None,
+        gap_ns: lp.commands.gaps().summary(),
+        longest_gap_ns: lp.commands.longest_gap(monotonic_ns()),
+        lost_timeout_ns: opts.cmd_timeout.as_nanos() as u64,
+        peer_lost: None,
+        events,
         rejected_samples: lp.c.rejected,
         dropped_samples: lp.c.dropped,
         failsafe_entries: Some(lp.c.failsafe_entries),
@@ -390,6 +410,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         histograms: opts.export_histograms.then(|| {
             histogram_map(&[
                 ("latency_ns", &lp.latency),
+                ("gap_ns", lp.commands.gaps()),
                 ("wake_late_ns", &ps.wake_late),
                 ("period_ns", period),
                 ("step_ns", step),
@@ -407,7 +428,6 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         steps_per_s: steps as f64 / wall,
         loop_wall_time_s: wall,
     };
-    logger.finish();
     drop(lp);
     drop(grant);
     Ok(PlantReport {
@@ -492,6 +512,31 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         // Checked by `admit`: finite and in range, so the plant takes it.
         let _ = self.plant.set_rotor_command(c.omega);
         self.stats.control_update(c.flags & flags::SATURATED != 0);
+        self.c.applied += 1;
+    }
+
+    /// Every [`STATUS_EVERY_NS`]: the loop's figures so far, for whoever watches the events.
+    #[inline]
+    fn status(&mut self, now: u64, overruns: u64) {
+        if now < self.next_status_ns {
+            return;
+        }
+        self.next_status_ns = now + STATUS_EVERY_NS;
+        let x = self.plant.state();
+        self.events.emit(LoopEvent::Status(Status {
+            sim_time: self.plant.time(),
+            steps: self.plant.steps(),
+            overruns,
+            late: self.commands.late(),
+            longest_gap_ns: self.commands.longest_gap(now),
+            stale: self.c.stale,
+            rejected: self.c.rejected,
+            failsafe: self.failsafe,
+            failsafe_entries: self.c.failsafe_entries,
+            commands_applied: self.c.applied,
+            position_error_m: Some(self.stats.last_error()),
+            z_m: Some(x[state::Z]),
+        }));
     }
 
     /// The figures and the log row of the current step; true if the flight has blown up.
@@ -549,8 +594,9 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 })?;
                 match got {
                     Waited::Got(cmd) => {
-                        self.latency
-                            .record(monotonic_ns().saturating_sub(cmd.state_publish_ns));
+                        let now = monotonic_ns();
+                        self.latency.record(now.saturating_sub(cmd.state_publish_ns));
+                        self.commands.fresh(now);
                         self.apply(&cmd);
                     }
                     Waited::TimedOut => {
@@ -577,6 +623,8 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             if k >= self.opts.timing.steps {
                 break;
             }
+            let overruns = pacer.as_deref().map_or(0, |p| p.stats().overruns);
+            self.status(iter_start, overruns);
             self.plant.step();
             self.step_time.record(monotonic_ns() - iter_start);
             if let Some(p) = pacer.as_deref_mut() {
@@ -625,6 +673,10 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     }
 
     /// The real-time loop of `free` and `triggered`.
+    ///
+    /// A control tick with no fresh command since the one before is *late*: the plant holds the
+    /// last command (as it does between ticks anyway) and counts it. Only a silence longer than
+    /// `cmd_timeout` means the controller is lost: failsafe, until fresh commands come back.
     fn free(&mut self, pacer: &mut Pacer) -> Result<(&'static str, Option<u64>), PlantNodeError> {
         let timeout_ns = self.opts.cmd_timeout.as_nanos() as u64;
         // Unarmed until the controller answers: republish State 0 until a command comes.
@@ -655,20 +707,24 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             }
         };
         self.apply(&first);
+        self.commands.fresh(monotonic_ns());
+        self.events.emit(LoopEvent::Armed {
+            sim_time: self.plant.time(),
+        });
         tracing::info!(
-            "plant: armed by the first command; flying ({}, {} Hz, {} s)",
+            "plant: flying ({}, {} Hz, {} s)",
             self.opts.sync,
             self.opts.timing.plant_rate_hz,
             self.opts.timing.duration_s
         );
-        let mut last_fresh = monotonic_ns();
         let mut last_applied_state = first.state_seq;
         let mut failsafe_since: Option<u64> = None;
+        // Whether a fresh command came since the last control tick.
+        let mut fresh_since_tick = true;
         let mut ended = "completed";
 
         let triggered = self.opts.sync == SyncMode::Triggered;
-        // One status line a second of simulated (here: wall) time.
-        let status_every = (self.opts.timing.plant_rate_hz.round() as u64).max(1);
+        let ratio = self.opts.timing.ratio;
         // Triggered: how long the plant waits in a tick for the answer to its State.
         let answer_budget = self.opts.timing.period_ns() / 2;
         pacer.start();
@@ -679,7 +735,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             // The newest fresh command wins; older and foreign ones are counted, not applied.
             let mut fresh = self.take_fresh(now, timeout_ns, last_applied_state)?;
             let mut published = false;
-            if triggered && k.is_multiple_of(self.opts.timing.ratio) {
+            if triggered && k.is_multiple_of(ratio) {
                 // Ask, and apply the answer in this very step if it comes within the budget.
                 let seq = self.publish(if failsafe_since.is_some() {
                     flags::FAILSAFE
@@ -710,13 +766,16 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                             lasted_ns: lasted,
                         });
                         failsafe_since = None;
+                        self.failsafe = false;
                     }
-                    last_fresh = now;
+                    self.commands.fresh(now);
+                    fresh_since_tick = true;
                     last_applied_state = cmd.state_seq;
                     self.apply(&cmd);
                 }
-                (None, None) if now - last_fresh > timeout_ns => {
+                (None, None) if self.commands.gap(now) > timeout_ns => {
                     failsafe_since = Some(now);
+                    self.failsafe = true;
                     self.c.failsafe_entries += 1;
                     let zero = self.opts.failsafe == FailsafeMode::Zero;
                     if zero {
@@ -724,7 +783,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                     }
                     self.events.emit(LoopEvent::FailsafeEntered {
                         sim_time: self.plant.time(),
-                        silent_ns: now - last_fresh,
+                        silent_ns: self.commands.gap(now),
                         zero,
                     });
                 }
@@ -732,6 +791,12 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                     self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(now - since);
                 }
                 (None, None) => {}
+            }
+            if k.is_multiple_of(ratio) {
+                if !fresh_since_tick {
+                    self.commands.late_tick();
+                }
+                fresh_since_tick = false;
             }
             let diverged = self.record();
             let fs = if failsafe_since.is_some() {
@@ -753,13 +818,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             if k >= self.opts.timing.steps {
                 break;
             }
-            if k > 0 && k.is_multiple_of(status_every) {
-                self.events.emit(LoopEvent::Status {
-                    steps: k,
-                    overruns: pacer.stats().overruns,
-                    failsafe_entries: Some(self.c.failsafe_entries),
-                });
-            }
+            self.status(now, pacer.stats().overruns);
             self.plant.step();
             pacer.finish_step();
             if self.shutdown.requested() {

@@ -28,8 +28,9 @@ pub struct ControllerArgs {
     pub run: RunArgs,
     #[command(flatten)]
     pub rt: RtArgs,
-    /// A State older than this is stale (s): counted and not answered, and the plant is
-    /// reported lost. Default: 3 control periods.
+    /// No fresh State for this long (s): the plant is lost (counted, an event); a State older
+    /// than this is stale (counted, not answered). A State that only misses a tick is late and
+    /// counted. Default: 0.05 (or 3 control periods, if longer).
     #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub state_timeout: Option<f64>,
     /// Write the controller's run log here: per answered State, the state as received, the
@@ -52,7 +53,7 @@ pub fn options(
     let wait = args.run.wait.into();
     let state_timeout = match args.state_timeout {
         Some(s) => Duration::from_secs_f64(s),
-        None => default_state_timeout(&flight.timing, wait),
+        None => default_state_timeout(&flight.timing),
     };
     let opts = ControllerNodeOptions {
         topics: args.run.topics(),
@@ -60,7 +61,8 @@ pub fn options(
         transport: args.run.transport(),
         sync: args.run.sync.into(),
         wait,
-        rt: args.rt.request(wait),
+        rt: args.rt
+            .request(wait, args.run.sync != super::process_args::SyncArg::Lockstep),
         timing: flight.timing,
         state_timeout,
         peer_timeout: args.run.peer_timeout(),

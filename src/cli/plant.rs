@@ -39,8 +39,9 @@ pub struct PlantArgs {
     /// Lockstep: pace the steps at the plant rate instead of flat out.
     #[arg(long)]
     pub realtime: bool,
-    /// No fresh RotorCommand for this long (s): failsafe (free, triggered) or an error
-    /// (lockstep). Default: 3 control periods; 2 s in lockstep.
+    /// No fresh RotorCommand for this long (s): the controller is lost, failsafe (free,
+    /// triggered), or an error (lockstep). A command that only misses a tick is late, held and
+    /// counted. Default: 0.05 (or 3 control periods, if longer); 2 s in lockstep.
     #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub cmd_timeout: Option<f64>,
     /// What the rotors do in failsafe.
@@ -67,7 +68,7 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
     let cmd_timeout = match args.cmd_timeout {
         Some(s) => Duration::from_secs_f64(s),
         None if sync == SyncMode::Lockstep => LOCKSTEP_CMD_TIMEOUT,
-        None => Duration::from_nanos(3 * flight.timing.control_period_ns()),
+        None => hil_common::sync::default_lost_timeout(flight.timing.control_period_ns()),
     };
     let wait = args.run.wait.into();
     Ok(PlantNodeOptions {
@@ -77,7 +78,7 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
         sync,
         realtime: args.realtime,
         wait,
-        rt: args.rt.request(wait),
+        rt: args.rt.request(wait, sync != SyncMode::Lockstep || args.realtime),
         params: flight.config.params,
         disturbance: flight.config.disturbance,
         reference: flight.reference,

@@ -200,9 +200,12 @@ pub struct RtArgs {
     /// Pin the loop to this CPU.
     #[arg(long, value_name = "N", allow_hyphen_values = true)]
     pub cpu: Option<usize>,
-    /// SCHED_FIFO at this priority (1-99).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99), allow_hyphen_values = true)]
-    pub rt_priority: Option<i32>,
+    /// SCHED_FIFO: `auto` (the default) asks for it at priority 40 where the loop is paced
+    /// (free, triggered, lockstep --realtime) and waits by sleep or hybrid, and runs at normal
+    /// priority if refused (no root, CAP_SYS_NICE or RLIMIT_RTPRIO); `off` never asks; `N`
+    /// (1-99) asks for that priority in every mode.
+    #[arg(long, value_name = "auto|off|N", default_value = "auto", value_parser = rt_priority, allow_hyphen_values = true)]
+    pub rt_priority: RtPriority,
     /// Hold /dev/cpu_dma_latency open with this value (µs), as cyclictest does: 0 keeps the
     /// core out of deep idle states.
     #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..), allow_hyphen_values = true)]
@@ -212,14 +215,59 @@ pub struct RtArgs {
     pub no_mlockall: bool,
 }
 
+/// `--rt-priority`: whether and at what priority a loop asks for SCHED_FIFO.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RtPriority {
+    Auto,
+    Off,
+    Fixed(i32),
+}
+
+/// The priority `--rt-priority auto` asks for: above every normal thread, below the kernel's
+/// threaded interrupt handlers (50), so that the machine's devices are still served.
+pub const AUTO_RT_PRIORITY: i32 = 40;
+
+impl std::fmt::Display for RtPriority {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RtPriority::Auto => f.write_str("auto"),
+            RtPriority::Off => f.write_str("off"),
+            RtPriority::Fixed(p) => write!(f, "{p}"),
+        }
+    }
+}
+
+pub fn rt_priority(s: &str) -> Result<RtPriority, String> {
+    match s {
+        "auto" => Ok(RtPriority::Auto),
+        "off" => Ok(RtPriority::Off),
+        _ => match s.parse::<i32>() {
+            Ok(p) if (1..=99).contains(&p) => Ok(RtPriority::Fixed(p)),
+            _ => Err(format!("`{s}` is not auto, off or a priority from 1 to 99")),
+        },
+    }
+}
+
 /// Bytes of stack the loop pre-faults before it starts.
 const PREFAULT_STACK: usize = 256 * 1024;
 
 impl RtArgs {
-    pub fn request(&self, wait: WaitStrategy) -> RtRequest {
+    /// What to ask for, for a loop that waits with `wait` and is `paced` (runs on deadlines or
+    /// on its peer's, not flat out: flat out, two SCHED_FIFO processes would take both cores
+    /// from everything else until the kernel's RT throttling stops them).
+    pub fn request(&self, wait: WaitStrategy, paced: bool) -> RtRequest {
+        let (rt_priority, rt_priority_auto) = match self.rt_priority {
+            RtPriority::Fixed(p) => (Some(p), false),
+            RtPriority::Off => (None, false),
+            RtPriority::Auto if paced && wait != WaitStrategy::Spin => {
+                (Some(AUTO_RT_PRIORITY), true)
+            }
+            RtPriority::Auto => (None, false),
+        };
         RtRequest {
             cpu: self.cpu,
-            rt_priority: self.rt_priority,
+            rt_priority,
+            rt_priority_auto,
             mlockall: !self.no_mlockall,
             timer_slack_ns: Some(1),
             cpu_dma_latency_us: self.cpu_dma_latency,

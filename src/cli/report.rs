@@ -95,6 +95,36 @@ pub fn loop_table_json(procs: &[(&str, Value)]) -> String {
         ("step time", hist("step_ns")),
         ("compute", hist("compute_ns")),
         ("State → command latency", hist("latency_ns")),
+        ("gap between fresh samples", hist("gap_ns")),
+        (
+            "late (held): commands / states",
+            procs
+                .iter()
+                .map(|(_, v)| {
+                    let late = if v.get("late_commands").is_some() {
+                        count(v, "late_commands")
+                    } else {
+                        count(v, "late_states")
+                    };
+                    let of = if v.get("late_commands").is_some() {
+                        "commands"
+                    } else {
+                        "states"
+                    };
+                    format!("{late} {of}")
+                })
+                .collect(),
+        ),
+        (
+            "longest gap / lost after (ms)",
+            procs
+                .iter()
+                .map(|(_, v)| {
+                    let ms = |k: &str| v[k].as_f64().map_or("-".into(), |ns| format!("{:.1}", ns / 1e6));
+                    format!("{} / {}", ms("longest_gap_ns"), ms("lost_timeout_ns"))
+                })
+                .collect(),
+        ),
         ("stale commands", counts("stale_commands")),
         ("stale states", counts("stale_states")),
         ("rejected samples", counts("rejected_samples")),
@@ -109,6 +139,20 @@ pub fn loop_table_json(procs: &[(&str, Value)]) -> String {
                         count(v, "failsafe_entries"),
                         count(v, "failsafe_exits")
                     )
+                })
+                .collect(),
+        ),
+        ("plant lost", counts("peer_lost")),
+        (
+            "events (kind: count)",
+            procs
+                .iter()
+                .map(|(_, v)| {
+                    let e: Vec<String> = v["events"]
+                        .as_object()
+                        .map(|m| m.iter().map(|(k, n)| format!("{k}: {n}")).collect())
+                        .unwrap_or_default();
+                    if e.is_empty() { "none".into() } else { e.join(", ") }
                 })
                 .collect(),
         ),

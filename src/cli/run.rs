@@ -41,9 +41,10 @@ pub struct RunCmdArgs {
     /// Pin the plant and the controller to these CPUs: `PLANT,CONTROLLER`.
     #[arg(long, value_name = "P,C", value_parser = cpus, allow_hyphen_values = true)]
     pub cpus: Option<(usize, usize)>,
-    /// SCHED_FIFO at this priority for both processes (1-99).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99), allow_hyphen_values = true)]
-    pub rt_priority: Option<i32>,
+    /// SCHED_FIFO for both processes: `auto` (where the loops are paced and sleep or hybrid-wait,
+    /// at priority 40, if allowed), `off`, or a priority 1-99; see `hil plant --help`.
+    #[arg(long, value_name = "auto|off|N", default_value = "auto", value_parser = super::process_args::rt_priority, allow_hyphen_values = true)]
+    pub rt_priority: super::process_args::RtPriority,
     /// Hold /dev/cpu_dma_latency open with this value (µs) in both processes.
     #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..), allow_hyphen_values = true)]
     pub cpu_dma_latency: Option<i32>,
@@ -221,9 +222,7 @@ fn common_args(a: &RunCmdArgs) -> Vec<String> {
     let mut v = a.flight.to_args();
     v.extend(a.run.to_args());
     v.push("--json".into());
-    if let Some(p) = a.rt_priority {
-        v.extend(["--rt-priority".into(), p.to_string()]);
-    }
+    v.extend(["--rt-priority".into(), a.rt_priority.to_string()]);
     if let Some(d) = a.cpu_dma_latency {
         v.extend(["--cpu-dma-latency".into(), d.to_string()]);
     }
