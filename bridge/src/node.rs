@@ -18,6 +18,7 @@ use std::time::Duration;
 
 use hil_common::alloc_count;
 use hil_common::clock::monotonic_ns;
+use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
 use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError};
@@ -99,6 +100,11 @@ pub struct BridgeReport {
     pub rearms: u64,
     /// Times the vehicle went silent for `state_timeout` (State published invalid).
     pub state_timeouts: u64,
+    /// Vehicle states that came while no controller was there yet: read (so that the wire is
+    /// drained and its garbage counted from the start), dropped and counted here.
+    pub states_before_controller: u64,
+    /// How many events of each kind the bridge had (`failsafe_entered`, `rearmed`, ...).
+    pub events: std::collections::BTreeMap<String, u64>,
     /// Vehicle state received → the command answering it sent (lockstep), ns.
     pub latency_ns: hil_common::histogram::LatencySummary,
     pub loop_allocations: Option<u64>,
@@ -138,14 +144,21 @@ struct Bridge<'a, L: Link<StateMsg, RotorCommand>> {
     sent_omega: [f64; 4],
     latency: LatencyHistogram,
     oversized: u64,
+    events: EventSink,
+    /// When the bridge went into its failsafe (disarmed after having been armed).
+    failsafe_since: Option<u64>,
+    next_status_ns: u64,
     r: BridgeReport,
 }
+
+const EVENT_RING: usize = 1024;
 
 /// Runs the bridge until a signal, its duration, or a failure of a link.
 pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, BridgeError> {
     let wire = wire::open(&opts.link, opts.bind)?;
     tracing::info!("bridge: {} over {}", opts.protocol.name(), wire.describe());
     let (_domain, node) = join_domain("bridge", &opts.topics.run_id.to_string(), &opts.ipc)?;
+    let (events, logger) = spawn_logger("bridge", EVENT_RING);
     let t = &opts.topics;
     let link: IpcLink<StateMsg, RotorCommand> = IpcLink::open(
         node,
@@ -178,6 +191,9 @@ pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, Br
         sent_omega: [0.0; 4],
         latency: LatencyHistogram::new(),
         oversized: 0,
+        events,
+        failsafe_since: None,
+        next_status_ns: 0,
         r: BridgeReport {
             pid: std::process::id(),
             protocol: opts.protocol.name(),
@@ -193,6 +209,8 @@ pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, Br
             failsafe_entries: 0,
             rearms: 0,
             state_timeouts: 0,
+            states_before_controller: 0,
+            events: Default::default(),
             latency_ns: Default::default(),
             loop_allocations: None,
             ended: String::new(),
@@ -200,8 +218,9 @@ pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, Br
         },
         wire,
     };
-    let ended = b.main_loop()?;
-    b.r.ended = ended.into();
+    let ended = b.main_loop();
+    b.r.events = logger.finish();
+    b.r.ended = ended?.into();
     b.r.drops = b.codec.drops();
     b.r.drops.too_long += b.oversized;
     b.r.foreign_datagrams = b.wire.foreign();
@@ -231,12 +250,15 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             self.r.stale_commands += 1;
             return false;
         }
-        if let Some((session, seq)) = self.last_cmd_seq
-            && session == c.session
-            && c.seq <= seq
-        {
-            self.r.stale_commands += 1;
-            return false;
+        if let Some((session, seq)) = self.last_cmd_seq {
+            if session == c.session && c.seq <= seq {
+                self.r.stale_commands += 1;
+                return false;
+            }
+            if session != c.session {
+                self.events
+                    .emit(LoopEvent::PeerRestarted { peer: "controller" });
+            }
         }
         self.last_cmd_seq = Some((c.session, c.seq));
         self.r.commands += 1;
@@ -247,14 +269,27 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             // The controller's first command arms at once.
             Arming::Disarmed {
                 ever_armed: false, ..
-            } => Arming::Armed,
+            } => {
+                self.events.emit(LoopEvent::Armed {
+                    sim_time: c.sim_time,
+                });
+                Arming::Armed
+            }
             Arming::Disarmed {
                 fresh,
                 ever_armed: true,
             } => {
                 if fresh + 1 >= REARM_COMMANDS {
                     self.r.rearms += 1;
-                    tracing::warn!("bridge: re-armed after {REARM_COMMANDS} fresh commands");
+                    if let Some(since) = self.failsafe_since.take() {
+                        self.events.emit(LoopEvent::FailsafeLeft {
+                            sim_time: c.sim_time,
+                            lasted_ns: now.saturating_sub(since),
+                        });
+                    }
+                    self.events.emit(LoopEvent::Rearmed {
+                        fresh_commands: REARM_COMMANDS,
+                    });
                     Arming::Armed
                 } else {
                     Arming::Disarmed {
@@ -270,19 +305,49 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
     /// Command silence: motors off and disarmed until commands flow again.
     #[inline]
     fn check_command_silence(&mut self, now: u64) {
-        if self.armed()
-            && now.saturating_sub(self.last_fresh_cmd_ns) > self.opts.cmd_timeout.as_nanos() as u64
-        {
-            self.arming = Arming::Disarmed {
-                fresh: 0,
-                ever_armed: true,
-            };
-            self.r.failsafe_entries += 1;
-            tracing::warn!(
-                "bridge: FAILSAFE: no fresh RotorCommand for {:?}; motors off, disarmed",
-                self.opts.cmd_timeout
-            );
+        let silent = now.saturating_sub(self.last_fresh_cmd_ns);
+        if self.armed() && silent > self.opts.cmd_timeout.as_nanos() as u64 {
+            self.disarm(now, silent);
         }
+    }
+
+    /// Motors off and disarmed, after having flown: the bridge's failsafe.
+    #[inline]
+    fn disarm(&mut self, now: u64, silent_ns: u64) {
+        self.arming = Arming::Disarmed {
+            fresh: 0,
+            ever_armed: true,
+        };
+        self.r.failsafe_entries += 1;
+        self.failsafe_since = Some(now);
+        self.events.emit(LoopEvent::FailsafeEntered {
+            sim_time: self.last_obs.map_or(0.0, |o| o.time_usec as f64 / 1e6),
+            silent_ns,
+            zero: true,
+        });
+    }
+
+    /// Every [`STATUS_EVERY_NS`]: the bridge's figures so far, for whoever watches the events.
+    #[inline]
+    fn status(&mut self, now: u64) {
+        if now < self.next_status_ns {
+            return;
+        }
+        self.next_status_ns = now + STATUS_EVERY_NS;
+        self.events.emit(LoopEvent::Status(Status {
+            sim_time: self.last_obs.map_or(0.0, |o| o.time_usec as f64 / 1e6),
+            steps: self.r.states,
+            overruns: 0,
+            late: 0,
+            longest_gap_ns: 0,
+            stale: self.r.stale_commands,
+            rejected: self.r.rejected_commands,
+            failsafe: !self.armed() || self.state_lost,
+            failsafe_entries: self.r.failsafe_entries,
+            commands_applied: self.r.commands,
+            position_error_m: None,
+            z_m: self.last_obs.map(|o| o.state[hil_common::state::Z]),
+        }));
     }
 
     /// Sends the command answering `time_usec`: the controller's if armed, motors off if not.
@@ -370,14 +435,18 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
         Ok(newest)
     }
 
-    fn wait_for_controller(&mut self) -> bool {
+    /// Waits for a controller on the topics, reading the wire meanwhile: its garbage is counted
+    /// from the start, and what the vehicle sends before there is anyone to control it is
+    /// dropped and counted, not queued in the kernel to be decoded late. False if the peer
+    /// timeout or a signal came first.
+    fn wait_for_controller(&mut self, buf: &mut [u8]) -> Result<bool, BridgeError> {
         let start = monotonic_ns();
         let mut told = false;
         while !self.link.peer_present() {
             if self.shutdown.requested()
                 || monotonic_ns() - start > self.opts.peer_timeout.as_nanos() as u64
             {
-                return false;
+                return Ok(false);
             }
             if !told {
                 tracing::info!(
@@ -386,14 +455,16 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
                 );
                 told = true;
             }
-            std::thread::sleep(Duration::from_millis(2));
+            if self.read_wire(Duration::from_millis(2), buf)?.is_some() {
+                self.r.states_before_controller += 1;
+            }
         }
-        true
+        Ok(true)
     }
 
     fn main_loop(&mut self) -> Result<&'static str, BridgeError> {
         let mut buf = [0u8; READ_BUF];
-        if !self.wait_for_controller() {
+        if !self.wait_for_controller(&mut buf)? {
             return Ok(if self.shutdown.requested() {
                 "signal"
             } else {
@@ -418,6 +489,7 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
                 break "signal";
             }
             let now = monotonic_ns();
+            self.status(now);
             if self.last_obs.is_none() && now >= next_start {
                 self.codec.start(&mut self.out);
                 if !self.out.is_empty() {
@@ -444,16 +516,16 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             if let Some(obs) = obs {
                 if self.state_lost {
                     self.state_lost = false;
+                    self.events.emit(LoopEvent::PeerBack {
+                        peer: "vehicle",
+                        silent_ns: now.saturating_sub(self.last_obs_ns),
+                    });
                     let went_back = self.last_obs.is_some_and(|l| obs.time_usec < l.time_usec);
                     if went_back {
                         // A restarted vehicle: a new session, so that the controller starts
                         // afresh on it as on a restarted plant.
                         self.session = new_session();
-                        tracing::warn!(
-                            "bridge: vehicle states again (a restarted vehicle: its clock went back)"
-                        );
-                    } else {
-                        tracing::warn!("bridge: vehicle states again");
+                        self.events.emit(LoopEvent::PeerRestarted { peer: "vehicle" });
                     }
                 }
                 self.last_obs = Some(obs);
@@ -490,19 +562,17 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
                 self.r.state_timeouts += 1;
                 // A vehicle restarted meanwhile counts its time from 0 again.
                 self.codec.restart_clock();
-                tracing::warn!(
-                    "bridge: no vehicle state for {:?}: State published invalid, motors off",
-                    self.opts.state_timeout
-                );
+                let silent = now.saturating_sub(self.last_obs_ns);
+                self.events.emit(LoopEvent::PeerLost {
+                    peer: "vehicle",
+                    silent_ns: silent,
+                    last_step: self.seq,
+                });
                 if let Some(last) = self.last_obs {
                     self.publish(&last, flags::INVALID)?;
                 }
                 if self.armed() {
-                    self.arming = Arming::Disarmed {
-                        fresh: 0,
-                        ever_armed: true,
-                    };
-                    self.r.failsafe_entries += 1;
+                    self.disarm(now, silent);
                 }
                 let t = self.last_obs.map_or(0, |o| o.time_usec);
                 self.actuate(t)?;

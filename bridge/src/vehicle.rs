@@ -9,6 +9,7 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use hil_common::clock::monotonic_ns;
+use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
 use hil_common::flight_stats::FlightStats;
 use hil_common::histogram::{LatencyHistogram, LatencySummary};
 use hil_common::log_writer::spawn_writer;
@@ -86,6 +87,10 @@ pub struct VehicleReport {
     /// loop through the bridge and the controller, on this side of the wire). State 0, sent
     /// until the bridge first answers, is not counted.
     pub round_trip_ns: LatencySummary,
+    /// Missed ticks of the real-time loop (free).
+    pub overruns: u64,
+    /// How many events of each kind the vehicle had (`armed`, ...).
+    pub events: std::collections::BTreeMap<String, u64>,
     pub ended: &'static str,
     /// Every histogram whole (base64 V2), when asked for (`--histograms`): for `hil bench`.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -108,6 +113,10 @@ struct Vehicle<'a> {
     /// When the last state went onto the wire.
     sent_ns: u64,
     round_trip: LatencyHistogram,
+    events: EventSink,
+    armed: bool,
+    overruns: u64,
+    next_status_ns: u64,
 }
 
 pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, VehicleError> {
@@ -130,6 +139,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         }
         None => (None, None),
     };
+    let (events, logger) = spawn_logger("vehicle", 1024);
     let mut v = Vehicle {
         opts,
         shutdown,
@@ -145,12 +155,18 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         oversized: 0,
         sent_ns: 0,
         round_trip: LatencyHistogram::new(),
+        events,
+        armed: false,
+        overruns: 0,
+        next_status_ns: 0,
     };
     let started = monotonic_ns();
     let ended = match opts.sync {
-        SyncMode::Lockstep => v.lockstep()?,
-        _ => v.free()?,
+        SyncMode::Lockstep => v.lockstep(),
+        _ => v.free(),
     };
+    let events = logger.finish();
+    let ended = ended?;
     let wall = (monotonic_ns() - started) as f64 / 1e9;
     drop(v.rows.take());
     let log_rows = writer.map(|w| w.finish()).transpose()?;
@@ -180,6 +196,8 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         foreign_datagrams: v.wire.foreign(),
         log_rows,
         round_trip_ns: v.round_trip.summary(),
+        overruns: v.overruns,
+        events,
         ended,
         histograms: opts
             .export_histograms
@@ -223,6 +241,12 @@ impl Vehicle<'_> {
 
     fn apply(&mut self, r: &Received) {
         self.commands += 1;
+        if r.armed && !self.armed {
+            self.events.emit(LoopEvent::Armed {
+                sim_time: self.plant.time(),
+            });
+        }
+        self.armed = r.armed;
         let omega = if r.armed {
             r.omega
         } else {
@@ -235,7 +259,33 @@ impl Vehicle<'_> {
 
     fn record(&mut self) -> bool {
         let r = self.opts.reference.sample(self.plant.time());
-        record_step(&self.plant, &r, &mut self.stats, self.rows.as_mut())
+        let diverged = record_step(&self.plant, &r, &mut self.stats, self.rows.as_mut());
+        self.status();
+        diverged
+    }
+
+    /// Every [`STATUS_EVERY_NS`]: the flight so far (the commands applied to the body, the
+    /// tracking error), for whoever watches the events.
+    fn status(&mut self) {
+        let now = monotonic_ns();
+        if now < self.next_status_ns {
+            return;
+        }
+        self.next_status_ns = now + STATUS_EVERY_NS;
+        self.events.emit(LoopEvent::Status(Status {
+            sim_time: self.plant.time(),
+            steps: self.plant.steps(),
+            overruns: self.overruns,
+            late: 0,
+            longest_gap_ns: 0,
+            stale: 0,
+            rejected: 0,
+            failsafe: !self.armed,
+            failsafe_entries: 0,
+            commands_applied: self.commands - self.disarmed,
+            position_error_m: Some(self.stats.last_error()),
+            z_m: Some(self.plant.state()[state::Z]),
+        }));
     }
 
     /// Waits for a command `wanted` accepts, up to the peer timeout.
@@ -378,6 +428,7 @@ impl Vehicle<'_> {
             }
             self.plant.step();
             pacer.finish_step();
+            self.overruns = pacer.stats().overruns;
             if self.shutdown.requested() {
                 return Ok("signal");
             }

@@ -17,6 +17,7 @@ pub mod report;
 pub mod rt;
 pub mod runlog;
 pub mod shutdown;
+pub mod supervisor;
 pub mod state;
 pub mod sync;
 pub mod timing;

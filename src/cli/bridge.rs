@@ -15,7 +15,7 @@ use hil_common::sync::SyncMode;
 use hil_plant::node::LogOptions;
 
 use super::flight_args::FlightArgs;
-use super::process_args::RunArgs;
+use super::process_args::{EventsArgs, RunArgs};
 use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -92,6 +92,8 @@ pub struct BridgeArgs {
     pub run: RunArgs,
     #[command(flatten)]
     pub wire: WireArgs,
+    #[command(flatten)]
+    pub events: EventsArgs,
     /// No fresh RotorCommand for this long: motors off, disarmed. Default: 3 control periods
     /// (free), 100ms (lockstep).
     #[arg(long, value_name = "DURATION", value_parser = duration, allow_hyphen_values = true)]
@@ -107,7 +109,8 @@ pub struct BridgeArgs {
     pub json: bool,
 }
 
-pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
+/// Runs the bridge; how its run ended.
+pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
     let flight = args.flight.flight()?;
     args.run.ipc().config().map_err(input)?;
     let sync: SyncMode = args.run.sync.into();
@@ -145,7 +148,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
     } else {
         eprintln!("{text}");
     }
-    Ok(())
+    Ok(report.ended)
 }
 
 /// Our plant behind a wire: the simulator's side of MAVLink HIL or ArduPilot's JSON, so that
@@ -162,6 +165,8 @@ pub struct VehicleArgs {
     pub run: RunArgs,
     #[command(flatten)]
     pub wire: WireArgs,
+    #[command(flatten)]
+    pub events: EventsArgs,
     /// MAVLink: send ODOMETRY (LOCAL_NED / BODY_FRD) instead of HIL_STATE_QUATERNION.
     #[arg(long)]
     pub odometry: bool,
@@ -175,7 +180,8 @@ pub struct VehicleArgs {
     pub json: bool,
 }
 
-pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
+/// Runs the vehicle; how its run ended.
+pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
     let flight = args.flight.flight()?;
     // The vehicle has no iceoryx2 topics, but takes the same options as its peers: refuse the
     // same bad ones.
@@ -216,5 +222,5 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
             super::sim::summary_table_titled("hil vehicle", &report.summary)
         );
     }
-    Ok(())
+    Ok(report.ended.to_owned())
 }

@@ -9,7 +9,7 @@ use hil_common::shutdown::Shutdown;
 use hil_controller::node::{self, ControllerNodeOptions, default_state_timeout};
 
 use super::flight_args::FlightArgs;
-use super::process_args::{RtArgs, RunArgs, seconds};
+use super::process_args::{EventsArgs, RtArgs, RunArgs, seconds};
 use super::report::{controller_json, loop_table};
 use super::{Failure, input, runtime};
 
@@ -28,6 +28,8 @@ pub struct ControllerArgs {
     pub run: RunArgs,
     #[command(flatten)]
     pub rt: RtArgs,
+    #[command(flatten)]
+    pub events: EventsArgs,
     /// No fresh State for this long (s): the plant is lost (counted, an event); a State older
     /// than this is stale (counted, not answered). A State that only misses a tick is late and
     /// counted. Default: 0.05 (or 3 control periods, if longer).
@@ -75,7 +77,8 @@ pub fn options(
     Ok((controller, opts))
 }
 
-pub fn run(args: ControllerArgs) -> Result<(), Failure> {
+/// Runs the controller; how its run ended.
+pub fn run(args: ControllerArgs) -> Result<String, Failure> {
     let (controller, opts) = options(&args)?;
     opts.ipc.config().map_err(input)?;
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
@@ -86,5 +89,5 @@ pub fn run(args: ControllerArgs) -> Result<(), Failure> {
     } else {
         print!("{}", loop_table(&[("controller", &report.process)]));
     }
-    Ok(())
+    Ok(report.process.ended)
 }

@@ -45,13 +45,39 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Sim(args) => sim::run(args),
         Command::Run(args) => run::run(args),
         Command::Bench(args) => bench::run(args),
-        Command::Bridge(args) => bridge::run_bridge(args),
-        Command::Vehicle(args) => bridge::run_vehicle(args),
-        Command::Plant(args) => plant::run(args),
-        Command::Controller(args) => controller::run(args),
+        Command::Bridge(args) => process("bridge", &args.events.clone(), || {
+            bridge::run_bridge(args)
+        }),
+        Command::Vehicle(args) => process("vehicle", &args.events.clone(), || {
+            bridge::run_vehicle(args)
+        }),
+        Command::Plant(args) => process("plant", &args.events.clone(), || plant::run(args)),
+        Command::Controller(args) => process("controller", &args.events.clone(), || {
+            controller::run(args)
+        }),
         Command::Gains(args) => gains::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Soak(args) => soak::run(args),
+    }
+}
+
+/// Runs a process of the rig with its events output open, and ends that output with a record
+/// of how the run ended (or the error it failed with), for whoever supervises it.
+fn process(
+    role: &'static str,
+    events: &process_args::EventsArgs,
+    run: impl FnOnce() -> Result<String, Failure>,
+) -> Result<(), Failure> {
+    events.open(role)?;
+    match run() {
+        Ok(how) => {
+            hil_common::events::record_end(&how, None);
+            Ok(())
+        }
+        Err(f) => {
+            hil_common::events::record_end("error", Some(f.message()));
+            Err(f)
+        }
     }
 }
 
@@ -63,6 +89,13 @@ pub enum Failure {
 }
 
 impl Failure {
+    /// The message `report` prints, without `error: `.
+    pub fn message(&self) -> String {
+        match self {
+            Failure::Input(e) | Failure::Runtime(e) => chain(e),
+        }
+    }
+
     pub fn report(self) -> ExitCode {
         let (err, code) = match self {
             Failure::Input(e) => (e, 2),

@@ -9,7 +9,7 @@ use hil_common::sync::SyncMode;
 use hil_plant::node::{self, FailsafeMode, LogOptions, PlantNodeOptions};
 
 use super::flight_args::FlightArgs;
-use super::process_args::{RtArgs, RunArgs, seconds};
+use super::process_args::{EventsArgs, RtArgs, RunArgs, seconds};
 use super::report::{loop_table, plant_json};
 use super::sim::summary_table_titled;
 use super::{Failure, input, runtime};
@@ -36,6 +36,8 @@ pub struct PlantArgs {
     pub run: RunArgs,
     #[command(flatten)]
     pub rt: RtArgs,
+    #[command(flatten)]
+    pub events: EventsArgs,
     /// Lockstep: pace the steps at the plant rate instead of flat out.
     #[arg(long)]
     pub realtime: bool,
@@ -98,7 +100,8 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
     })
 }
 
-pub fn run(args: PlantArgs) -> Result<(), Failure> {
+/// Runs the plant; how its run ended.
+pub fn run(args: PlantArgs) -> Result<String, Failure> {
     let opts = options(&args)?;
     opts.ipc.config().map_err(input)?;
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
@@ -112,5 +115,5 @@ pub fn run(args: PlantArgs) -> Result<(), Failure> {
         print!("{}", summary_table_titled("hil plant", &report.summary));
         print!("{}", loop_table(&[("plant", &report.process)]));
     }
-    Ok(())
+    Ok(report.process.ended)
 }

@@ -194,6 +194,24 @@ impl RunArgs {
     }
 }
 
+/// Where a process writes its events (one JSON object per line: failsafe entered, peer lost,
+/// status, ended, ...): what tools read instead of the human log. A supervisor sets
+/// `HIL_EVENTS` to a descriptor of its own.
+#[derive(Debug, Clone, Args)]
+pub struct EventsArgs {
+    /// Append the process's events here, one JSON object per line (see docs/events.md).
+    #[arg(long, value_name = "FILE.jsonl", env = hil_common::events::EVENTS_ENV, value_parser = super::output_file)]
+    pub events: Option<std::path::PathBuf>,
+}
+
+impl EventsArgs {
+    /// Opens the events output of process `role`.
+    pub fn open(&self, role: &'static str) -> Result<(), super::Failure> {
+        hil_common::events::init_output(role, self.events.as_deref())
+            .map_err(|e| super::input(anyhow::Error::new(e).context("--events")))
+    }
+}
+
 /// Real-time settings of one process; each is reported at start and none is fatal when refused.
 #[derive(Debug, Clone, Args)]
 pub struct RtArgs {
