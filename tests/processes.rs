@@ -88,6 +88,66 @@ fn lockstep_across_two_processes_equals_sim_bit_for_bit() {
     }
 }
 
+/// `P` such that UDP ports `P` and `P + 1` are free right now (the plant binds `P`, the
+/// controller the next one, a moment later).
+fn free_port_pair() -> u16 {
+    loop {
+        let a = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let p = a.local_addr().unwrap().port();
+        if p < u16::MAX && std::net::UdpSocket::bind(("127.0.0.1", p + 1)).is_ok() {
+            return p;
+        }
+    }
+}
+
+#[test]
+fn lockstep_over_the_udp_and_uds_baselines_equals_sim_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    for transport in ["udp", "uds"] {
+        for (law, control_rate) in [("lqr", "1000"), ("fl", "250")] {
+            let flight = [
+                "--law",
+                law,
+                "--duration",
+                "5",
+                "--control-rate",
+                control_rate,
+            ];
+            let expect = sim_log(
+                dir.path(),
+                &format!("sim-{law}-{control_rate}.csv"),
+                &flight,
+            );
+            let got = dir
+                .path()
+                .join(format!("run-{transport}-{law}-{control_rate}.csv"));
+            let socks = tempfile::tempdir().unwrap();
+            let port = free_port_pair().to_string();
+            let d = Domain::new();
+            let mut args = flight.to_vec();
+            args.extend(["--sync", "lockstep", "--wait", "hybrid"]);
+            args.extend(["--transport", transport, "--udp-port", &port]);
+            args.extend(["--uds-dir", socks.path().to_str().unwrap()]);
+            args.extend(["--out", got.to_str().unwrap(), "--json"]);
+            let v = json_of(
+                &d.hil("run", &args).output().unwrap(),
+                &format!("hil run --sync lockstep --transport {transport}"),
+            );
+            assert_same_file(&got, &expect);
+            assert_eq!(v["steps"], 5_000);
+            for role in ["plant", "controller"] {
+                assert_eq!(v["processes"][role]["transport"], transport, "{role}");
+            }
+            assert_eq!(v["processes"]["plant"]["ended"], "completed");
+            assert_eq!(v["processes"]["controller"]["ended"], "end-of-run");
+            let expected_answers = if control_rate == "250" { 1251 } else { 5001 };
+            assert_eq!(v["processes"]["controller"]["steps"], expected_answers);
+            let left: Vec<_> = std::fs::read_dir(socks.path()).unwrap().collect();
+            assert!(left.is_empty(), "socket files left: {left:?}");
+        }
+    }
+}
+
 #[test]
 fn lockstep_started_by_hand_in_two_shells_equals_sim() {
     let dir = tempfile::tempdir().unwrap();

@@ -5,6 +5,7 @@
 //! The socket links send the bytes of the same `#[repr(C)]` messages: they copy them through the
 //! kernel twice, which is exactly what the comparison is about.
 
+use std::cell::Cell;
 use std::fmt::Debug;
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
@@ -66,7 +67,9 @@ pub trait Link<Out, In> {
     fn receive(&self) -> Result<Option<In>, LinkError>;
     /// Sleeps until a message may be there or `timeout` passes.
     fn wait(&self, timeout: Duration) -> Result<bool, LinkError>;
-    /// Whether a peer is there (iceoryx2 knows; a socket cannot tell, and says yes).
+    /// Whether a peer is there: iceoryx2 sees the peer's port; a socket link, once it has
+    /// heard a datagram from the peer (it probes for one on each call until then). Never
+    /// takes a message: whatever the peer sent is still there for [`Link::receive`].
     fn peer_present(&self) -> bool;
     /// `iceoryx2`, `udp` or `uds`.
     fn transport(&self) -> &'static str;
@@ -168,11 +171,19 @@ pub struct SocketLink<Out: Wire, In: Wire> {
     endpoint: String,
     /// Removed on drop (the socket file of a Unix datagram socket).
     path: Option<PathBuf>,
+    /// A datagram from the peer has come: it is there (see [`SocketLink::peer_present`]).
+    heard: Cell<bool>,
     _types: std::marker::PhantomData<(Out, In)>,
 }
 
 /// Largest datagram taken: a bigger one is not a message of ours (and is refused).
 const MAX_DATAGRAM: usize = 512;
+
+/// What a socket link sends while it looks for its peer: a length no message has, so the
+/// peer's `receive()` skips it like any datagram that is not a message.
+const PROBE: &[u8] = b"hil?";
+const _: () =
+    assert!(PROBE.len() != size_of::<State>() && PROBE.len() != size_of::<RotorCommand>());
 
 impl<Out: Wire, In: Wire> SocketLink<Out, In> {
     /// UDP on `local`, sending to and accepting only from `peer`.
@@ -191,6 +202,7 @@ impl<Out: Wire, In: Wire> SocketLink<Out, In> {
             sock: Sock::Udp(s),
             endpoint,
             path: None,
+            heard: Cell::new(false),
             _types: std::marker::PhantomData,
         })
     }
@@ -212,6 +224,7 @@ impl<Out: Wire, In: Wire> SocketLink<Out, In> {
             sock: Sock::Uds(s, peer),
             endpoint,
             path: Some(local),
+            heard: Cell::new(false),
             _types: std::marker::PhantomData,
         })
     }
@@ -221,6 +234,25 @@ impl<Out: Wire, In: Wire> SocketLink<Out, In> {
             Sock::Udp(s) => s.as_raw_fd(),
             Sock::Uds(s, _) => s.as_raw_fd(),
         }
+    }
+
+    /// Whether a datagram waits in the socket, looked at without taking it (MSG_PEEK): the
+    /// first may be the peer's first message, which must stay for `receive()`.
+    fn datagram_waiting(&self) -> bool {
+        let mut byte = 0u8;
+        // Safety: a one-byte buffer that lives for the call; a longer datagram is truncated in
+        // the copy only, and stays whole in the socket.
+        let n = unsafe {
+            libc::recv(
+                self.fd(),
+                (&raw mut byte).cast(),
+                1,
+                libc::MSG_PEEK | libc::MSG_DONTWAIT,
+            )
+        };
+        // An error (no datagram, or the ICMP refusal of an earlier probe, which this read
+        // clears) means nothing from the peer yet.
+        n >= 0
     }
 
     #[cold]
@@ -303,8 +335,22 @@ impl<Out: Wire, In: Wire> Link<Out, In> for SocketLink<Out, In> {
         Ok(n > 0)
     }
 
+    /// Looks (without taking) for a datagram from the peer, then probes it: the peer, if it
+    /// is there, hears us even if every earlier probe went out before its socket existed, so
+    /// the side that hears first cannot leave the other waiting. A message found here stays in
+    /// the socket for `receive()`; a probe found later is skipped there.
     fn peer_present(&self) -> bool {
-        true
+        if self.heard.get() {
+            return true;
+        }
+        let heard = self.datagram_waiting();
+        self.heard.set(heard);
+        // Lost if nobody is there yet, as any datagram to nobody.
+        let _ = match &self.sock {
+            Sock::Udp(s) => s.send(PROBE),
+            Sock::Uds(s, peer) => s.send_to(PROBE, peer),
+        };
+        heard
     }
 
     fn transport(&self) -> &'static str {
@@ -367,6 +413,101 @@ mod tests {
             assert_eq!(ctl.receive().unwrap().map(|s| s.seq), Some(k));
         }
         assert_eq!(ctl.receive().unwrap(), None);
+    }
+
+    /// Where the two ends of a socket link pair live, so a test can open them in any order.
+    enum Ends {
+        Udp(SocketAddr, SocketAddr),
+        Uds(tempfile::TempDir),
+    }
+
+    impl Ends {
+        fn udp() -> Self {
+            let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
+            let free = || UdpSocket::bind(any).unwrap().local_addr().unwrap();
+            Ends::Udp(free(), free())
+        }
+        fn uds() -> Self {
+            Ends::Uds(tempfile::tempdir().unwrap())
+        }
+        fn paths(d: &tempfile::TempDir) -> (PathBuf, PathBuf) {
+            (d.path().join("plant.sock"), d.path().join("ctl.sock"))
+        }
+        fn plant(&self) -> SocketLink<State, RotorCommand> {
+            match self {
+                Ends::Udp(p, c) => SocketLink::udp(*p, *c).unwrap(),
+                Ends::Uds(d) => {
+                    let (p, c) = Self::paths(d);
+                    SocketLink::uds(p, c).unwrap()
+                }
+            }
+        }
+        fn controller(&self) -> SocketLink<RotorCommand, State> {
+            match self {
+                Ends::Udp(p, c) => SocketLink::udp(*c, *p).unwrap(),
+                Ends::Uds(d) => {
+                    let (p, c) = Self::paths(d);
+                    SocketLink::uds(c, p).unwrap()
+                }
+            }
+        }
+    }
+
+    /// Asks `present` until it says yes, for up to a second (a datagram crosses in microseconds).
+    fn soon(present: impl Fn() -> bool) -> bool {
+        let end = std::time::Instant::now() + Duration::from_secs(1);
+        while std::time::Instant::now() < end {
+            if present() {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        false
+    }
+
+    #[test]
+    fn a_socket_link_sees_its_peer_only_once_it_has_heard_from_it_whoever_starts_first() {
+        for ends in [Ends::udp(), Ends::uds()] {
+            let ctl = ends.controller();
+            // Alone: its probe goes nowhere, and nothing has come.
+            assert!(!ctl.peer_present());
+            assert!(!ctl.peer_present());
+            let plant = ends.plant();
+            // The controller's probes went out before the plant's socket existed.
+            assert!(!plant.peer_present());
+            // The plant's probe reached the controller, which answers with one of its own.
+            assert!(soon(|| ctl.peer_present()));
+            assert!(soon(|| plant.peer_present()));
+            // Probes are not messages.
+            assert_eq!(ctl.receive().unwrap(), None);
+            assert_eq!(plant.receive().unwrap(), None);
+        }
+    }
+
+    #[test]
+    fn a_message_that_comes_while_a_socket_link_looks_for_its_peer_is_still_received() {
+        for ends in [Ends::udp(), Ends::uds()] {
+            let ctl = ends.controller();
+            let plant = ends.plant();
+            // The plant's first State is the first datagram the controller looks at.
+            plant.send(state(0)).unwrap();
+            assert!(soon(|| ctl.peer_present()));
+            assert_eq!(ctl.receive().unwrap().map(|s| s.seq), Some(0));
+            assert_eq!(ctl.receive().unwrap(), None);
+        }
+        for ends in [Ends::udp(), Ends::uds()] {
+            let ctl = ends.controller();
+            let plant = ends.plant();
+            // A probe, then States, all waiting before the controller asks.
+            assert!(!plant.peer_present());
+            plant.send(state(1)).unwrap();
+            plant.send(state(2)).unwrap();
+            assert!(soon(|| ctl.peer_present()));
+            assert!(ctl.wait(Duration::from_millis(500)).unwrap());
+            assert_eq!(ctl.receive().unwrap().map(|s| s.seq), Some(1));
+            assert_eq!(ctl.receive().unwrap().map(|s| s.seq), Some(2));
+            assert_eq!(ctl.receive().unwrap(), None);
+        }
     }
 
     #[test]
