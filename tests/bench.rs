@@ -185,3 +185,75 @@ fn bench_bridge_adds_the_round_trip_through_the_bridge_next_to_its_iceoryx2_twin
         assert!(path.exists(), "no {}", path.display());
     }
 }
+
+#[test]
+fn a_failed_case_is_reported_with_its_error_and_the_other_cases_are_still_measured() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("b.json");
+    let prefix = format!("hilbf{}_", std::process::id());
+    // The udp case (the second, ports BASE + 2 and BASE + 3) finds its plant's port taken: a
+    // real failure of that case alone (the iceoryx2 and uds cases use no UDP port).
+    let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let base = taken.local_addr().unwrap().port() - 2;
+    let o = Command::new(env!("CARGO_BIN_EXE_hil"))
+        .args(["bench", "--laws", "lqr", "--syncs", "lockstep"])
+        .args(["--waits", "hybrid", "--baselines", "udp,uds", "--quick"])
+        .args(["--iox2-prefix", &prefix, "--udp-port", &base.to_string()])
+        .args(["--json", json.to_str().unwrap()])
+        .output()
+        .unwrap();
+    drop(taken);
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert_eq!(o.status.code(), Some(1), "{out}\n{err}");
+    assert!(
+        err.contains("1 of 3 cases failed") && err.contains("lqr/lockstep/hybrid/udp"),
+        "{err}"
+    );
+    for needle in [
+        "lqr/lockstep/hybrid/iceoryx2",
+        "lqr/lockstep/hybrid/uds",
+        "FAILED",
+        "failed: 1 of 3 cases",
+        "Address already in use",
+    ] {
+        assert!(out.contains(needle), "the table lacks {needle}:\n{out}");
+    }
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let cases = v["cases"].as_array().unwrap();
+    let names: Vec<&str> = cases.iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "lqr/lockstep/hybrid/iceoryx2",
+            "lqr/lockstep/hybrid/udp",
+            "lqr/lockstep/hybrid/uds"
+        ]
+    );
+    let failed = &cases[1];
+    let why = failed["error"].as_str().unwrap();
+    assert!(
+        why.contains("the plant failed")
+            && why.contains("bind")
+            && why.contains(&format!("127.0.0.1:{}", base + 2)),
+        "{why}"
+    );
+    for key in ["steps", "latency_ns", "loop_allocations"] {
+        assert!(failed.get(key).is_none(), "the failed case has {key}");
+    }
+    for c in [&cases[0], &cases[2]] {
+        assert!(c["error"].is_null(), "{}: {}", c["name"], c["error"]);
+        // --quick: 2 s at 1 kHz in lockstep, one round trip per step but State 0's.
+        assert!(
+            c["latency_ns"]["count"].as_u64().unwrap() >= 1999,
+            "{}: {}",
+            c["name"],
+            c["latency_ns"]
+        );
+    }
+    let ratios = v["ratios"].as_array().unwrap();
+    assert_eq!(ratios.len(), 1, "only the measured baseline: {ratios:?}");
+    assert_eq!(ratios[0]["baseline"], "lqr/lockstep/hybrid/uds");
+}

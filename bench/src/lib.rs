@@ -51,6 +51,16 @@ pub enum BenchError {
     Plot { path: PathBuf, message: String },
 }
 
+impl BenchError {
+    /// The error as a case's report says it (without the case's name, which the row has).
+    pub fn in_case(&self) -> String {
+        match self {
+            BenchError::Case { role, message, .. } => format!("the {role} failed: {message}"),
+            other => other.to_string(),
+        }
+    }
+}
+
 /// What a benchmark runs.
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
@@ -62,13 +72,18 @@ pub struct BenchOptions {
 
 /// Everything measured, with the whole histograms for the `.hgrm` files and the plot.
 pub struct Bench {
+    /// Every case, the failed ones with their error.
     pub report: BenchReport,
+    /// The cases that were measured.
     pub results: Vec<CaseResult>,
     pub floor_round_trip: Histogram<u64>,
     pub floor_timer: Histogram<u64>,
 }
 
-/// Runs the floor, then every case; `progress(done, total, what)` after each step.
+/// Runs the floor, then every case; `progress(done, total, what)` after each step. A case that
+/// fails is reported with its error (see [`BenchReport::failed`]) and the next one runs: one
+/// stuck port or crashed peer does not cost the rest of a long run. Only the floor, which runs
+/// first, ends the benchmark with an error.
 pub fn run(
     opts: &BenchOptions,
     progress: &mut dyn FnMut(usize, usize, &str),
@@ -80,12 +95,21 @@ pub fn run(
     progress(1, total, "floor: bare timer loop");
     let floor_timer = floor::timer_loop(r.cpus.1, r.rate_hz, r.duration_s, r.rt_priority);
     let mut results = Vec::with_capacity(opts.cases.len());
+    let mut cases = Vec::with_capacity(opts.cases.len());
     for (i, case) in opts.cases.iter().enumerate() {
         progress(2 + i, total, &case.name());
-        results.push(runner::run_case(r, case, i)?);
+        match runner::run_case(r, case, i) {
+            Ok(result) => {
+                cases.push(CaseReport::new(&result));
+                results.push(result);
+            }
+            Err(e) => {
+                tracing::warn!("bench: {e}");
+                cases.push(CaseReport::failed(case, e.in_case()));
+            }
+        }
     }
     progress(total, total, "done");
-    let cases: Vec<CaseReport> = results.iter().map(CaseReport::new).collect();
     let granted =
         results
             .iter()

@@ -7,6 +7,7 @@ use hil_common::histogram::LatencySummary;
 use serde::Serialize;
 use serde_json::Value;
 
+use crate::case::Case;
 use crate::machine::Machine;
 use crate::runner::CaseResult;
 
@@ -28,6 +29,7 @@ pub struct Settings {
     pub granted: Value,
 }
 
+/// One case: what it is, and either its figures or why it has none.
 #[derive(Debug, Clone, Serialize)]
 pub struct CaseReport {
     pub name: String,
@@ -37,6 +39,17 @@ pub struct CaseReport {
     /// `iceoryx2`, `udp`, `uds`, or `bridge` (controller → bridge → MAVLink over UDP → vehicle
     /// and back, lockstep).
     pub transport: String,
+    /// Why the case failed (null if it did not): it then has no figures, and the other cases
+    /// were measured all the same.
+    pub error: Option<String>,
+    /// The figures, at the case's top level in the JSON; absent from a failed case.
+    #[serde(flatten)]
+    pub figures: Option<CaseFigures>,
+}
+
+/// What a case measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseFigures {
     /// Controller steps (commands sent).
     pub steps: u64,
     /// The controller loop's missed ticks (free: against its deadlines).
@@ -90,23 +103,49 @@ pub struct BenchReport {
     pub ratios: Vec<Ratio>,
 }
 
+impl BenchReport {
+    /// The cases that failed.
+    pub fn failed(&self) -> impl Iterator<Item = &CaseReport> {
+        self.cases.iter().filter(|c| c.error.is_some())
+    }
+}
+
 fn u(v: &Value) -> u64 {
     v.as_u64().unwrap_or(0)
 }
 
 impl CaseReport {
     pub fn new(r: &CaseResult) -> Self {
-        if let Some(bridge) = &r.bridge {
-            return Self::bridged(r, bridge);
+        let figures = match &r.bridge {
+            Some(bridge) => CaseFigures::bridged(r, bridge),
+            None => CaseFigures::new(r),
+        };
+        Self::of(&r.case, None, Some(figures))
+    }
+
+    /// A case that failed, with its error.
+    pub fn failed(case: &Case, error: String) -> Self {
+        Self::of(case, Some(error), None)
+    }
+
+    fn of(case: &Case, error: Option<String>, figures: Option<CaseFigures>) -> Self {
+        Self {
+            name: case.name(),
+            law: case.law.clone(),
+            sync: case.sync.clone(),
+            wait: case.wait.clone(),
+            transport: case.transport.clone(),
+            error,
+            figures,
         }
+    }
+}
+
+impl CaseFigures {
+    fn new(r: &CaseResult) -> Self {
         let p = &r.plant["processes"]["plant"];
         let c = &r.controller["processes"]["controller"];
         Self {
-            name: r.case.name(),
-            law: r.case.law.clone(),
-            sync: r.case.sync.clone(),
-            wait: r.case.wait.clone(),
-            transport: r.case.transport.clone(),
             steps: u(&c["steps"]),
             overruns: u(&c["overruns"]),
             plant_steps: u(&p["steps"]),
@@ -148,11 +187,6 @@ impl CaseReport {
             .sum::<u64>()
         };
         Self {
-            name: r.case.name(),
-            law: r.case.law.clone(),
-            sync: r.case.sync.clone(),
-            wait: r.case.wait.clone(),
-            transport: r.case.transport.clone(),
             steps: u(&c["steps"]),
             overruns: u(&c["overruns"]),
             plant_steps: u(&v["steps"]),
@@ -179,12 +213,21 @@ impl CaseReport {
     }
 }
 
-/// Baseline / iceoryx2 at p50 and p99 of the State → command latency, case by case.
+/// Baseline / iceoryx2 at p50 and p99 of the State → command latency, case by case (where both
+/// were measured).
 pub fn ratios(cases: &[CaseReport]) -> Vec<Ratio> {
     let mut out = Vec::new();
-    for b in cases.iter().filter(|c| c.transport != "iceoryx2") {
+    for (b, bf) in cases
+        .iter()
+        .filter(|c| c.transport != "iceoryx2")
+        .filter_map(|c| c.figures.as_ref().map(|f| (c, f)))
+    {
         let twin = format!("{}/{}/{}/iceoryx2", b.law, b.sync, b.wait);
-        if let Some(i) = cases.iter().find(|c| c.name == twin) {
+        if let Some(i) = cases
+            .iter()
+            .filter(|c| c.name == twin)
+            .find_map(|c| c.figures.as_ref())
+        {
             let r = |x: u64, y: u64| {
                 if y == 0 {
                     f64::NAN
@@ -195,8 +238,8 @@ pub fn ratios(cases: &[CaseReport]) -> Vec<Ratio> {
             out.push(Ratio {
                 baseline: b.name.clone(),
                 iceoryx2: twin,
-                p50: r(b.latency_ns.p50, i.latency_ns.p50),
-                p99: r(b.latency_ns.p99, i.latency_ns.p99),
+                p50: r(bf.latency_ns.p50, i.latency_ns.p50),
+                p99: r(bf.latency_ns.p99, i.latency_ns.p99),
             });
         }
     }
@@ -233,7 +276,12 @@ fn row(s: &mut String, label: &str, h: &LatencySummary) {
 }
 
 /// Which histogram of a case a section of the table shows.
-type Pick = fn(&CaseReport) -> &LatencySummary;
+type Pick = fn(&CaseFigures) -> &LatencySummary;
+
+/// A failed case's row in a section: no figures.
+fn failed_row(s: &mut String, label: &str) {
+    let _ = writeln!(s, "  {label:<36} {:>9}", "FAILED");
+}
 
 /// The table on stdout.
 pub fn table(r: &BenchReport) -> String {
@@ -303,7 +351,10 @@ pub fn table(r: &BenchReport) -> String {
             .iter()
             .filter(|c| !bridge_only || c.transport == "bridge")
         {
-            row(&mut s, &c.name, pick(c));
+            match &c.figures {
+                Some(f) => row(&mut s, &c.name, pick(f)),
+                None => failed_row(&mut s, &c.name),
+            }
         }
         match title {
             t if t.starts_with("State") => row(
@@ -335,21 +386,25 @@ pub fn table(r: &BenchReport) -> String {
     );
     for c in &r.cases {
         let a = |v: Option<u64>| v.map_or("-".to_owned(), |n| n.to_string());
+        let Some(f) = &c.figures else {
+            failed_row(&mut s, &c.name);
+            continue;
+        };
         let _ = writeln!(
             s,
             "  {:<36} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
             c.name,
-            c.steps,
-            c.overruns,
-            c.plant_overruns,
-            c.dropped_samples,
-            c.stale_samples,
-            c.rejected_samples,
-            c.failsafe_entries,
+            f.steps,
+            f.overruns,
+            f.plant_overruns,
+            f.dropped_samples,
+            f.stale_samples,
+            f.rejected_samples,
+            f.failsafe_entries,
             format!(
                 "{} / {}",
-                a(c.loop_allocations[0]),
-                a(c.loop_allocations[1])
+                a(f.loop_allocations[0]),
+                a(f.loop_allocations[1])
             )
         );
     }
@@ -376,13 +431,27 @@ pub fn table(r: &BenchReport) -> String {
             "\nours / raw iceoryx2 round trip, State → command latency"
         );
         for c in r.cases.iter().filter(|c| c.transport == "iceoryx2") {
+            let Some(f) = &c.figures else { continue };
             let _ = writeln!(
                 s,
                 "  {:<36} p50 {:>6.2}×   p99 {:>6.2}×",
                 c.name,
-                c.latency_ns.p50 as f64 / rt.p50.max(1) as f64,
-                c.latency_ns.p99 as f64 / rt.p99.max(1) as f64
+                f.latency_ns.p50 as f64 / rt.p50.max(1) as f64,
+                f.latency_ns.p99 as f64 / rt.p99.max(1) as f64
             );
+        }
+    }
+    let failed: Vec<&CaseReport> = r.failed().collect();
+    if !failed.is_empty() {
+        let _ = writeln!(
+            s,
+            "
+failed: {} of {} cases (no figures; the others were measured)",
+            failed.len(),
+            r.cases.len()
+        );
+        for c in failed {
+            let _ = writeln!(s, "  {:<36} {}", c.name, c.error.as_deref().unwrap_or(""));
         }
     }
     s

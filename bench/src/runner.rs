@@ -107,14 +107,15 @@ fn start(role: &'static str, mut cmd: Command) -> Result<Running, BenchError> {
     })
 }
 
-/// The last line of `stderr` that names an error.
+/// The last line of `stderr` that names an error (less the `error: ` the report adds itself).
 fn last_error(stderr: &[u8]) -> String {
-    String::from_utf8_lossy(stderr)
+    let text = String::from_utf8_lossy(stderr);
+    let line = text
         .lines()
         .rev()
         .find(|l| l.contains("error"))
-        .unwrap_or("")
-        .to_owned()
+        .unwrap_or("");
+    line.strip_prefix("error: ").unwrap_or(line).to_owned()
 }
 
 /// Waits for every process of `case`; their JSON reports, in order. The first one to fail (or
@@ -133,7 +134,7 @@ fn supervise(
             {
                 p.exited = Some(status);
                 if !status.success() && failed.is_none() {
-                    failed = Some((i, String::new()));
+                    failed = Some((i, format!("exited ({status})")));
                 }
             }
         }
@@ -165,8 +166,14 @@ fn supervise(
         })
         .collect();
     if let Some((i, message)) = failed {
+        // A process that died without a word (a signal, say) is known by its exit status.
         let (role, message) = match procs.get(i) {
-            Some(p) => (p.role, last_error(&outputs[i].1)),
+            Some(p) => (
+                p.role,
+                Some(last_error(&outputs[i].1))
+                    .filter(|e| !e.is_empty())
+                    .unwrap_or(message),
+            ),
             None => ("supervisor", message),
         };
         return Err(BenchError::Case {

@@ -21,6 +21,10 @@ const BASELINES: [&str; 2] = ["udp", "uds"];
 /// sockets and the floor (raw iceoryx2 round trip, bare timer loop); with `--bridge`, the round
 /// trip through `hil bridge` and `hil vehicle` (MAVLink over UDP) beside the iceoryx2 lockstep
 /// loop.
+///
+/// A case that fails (a peer that does not start, a port in use) is reported in the table and
+/// in the JSON (`cases[i].error`, no figures) and the others run on; the command then exits
+/// with 1, after printing and writing everything.
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:\n  \
     hil bench --quick\n  \
@@ -186,6 +190,20 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     }
     if let Some(png) = &args.plot {
         bench.plot(png).map_err(runtime)?;
+    }
+    // Everything measured is out; the exit code still says that not every case was.
+    let failed: Vec<String> = bench
+        .report
+        .failed()
+        .map(|c| format!("{}: {}", c.name, c.error.as_deref().unwrap_or("")))
+        .collect();
+    if !failed.is_empty() {
+        return Err(runtime(anyhow!(
+            "{} of {} cases failed (the others are reported): {}",
+            failed.len(),
+            bench.report.cases.len(),
+            failed.join("; ")
+        )));
     }
     Ok(())
 }
