@@ -4,6 +4,9 @@
 
 use std::process::Command;
 
+mod common;
+use common::Domain;
+
 #[test]
 fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
     let dir = tempfile::tempdir().unwrap();
@@ -12,7 +15,7 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
         dir.path().join("hgrm"),
         dir.path().join("b.png"),
     );
-    let prefix = format!("hilb{}_", std::process::id());
+    let d = Domain::new();
     let o = Command::new(env!("CARGO_BIN_EXE_hil"))
         .args([
             "bench",
@@ -25,14 +28,8 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
             "--baselines",
             "udp,uds",
         ])
-        .args([
-            "--duration",
-            "1",
-            "--iox2-prefix",
-            &prefix,
-            "--udp-port",
-            "48600",
-        ])
+        .args(["--duration", "1", "--udp-port", "48600"])
+        .args(d.args())
         .args([
             "--json",
             json.to_str().unwrap(),
@@ -124,11 +121,12 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
 fn bench_bridge_adds_the_round_trip_through_the_bridge_next_to_its_iceoryx2_twin() {
     let dir = tempfile::tempdir().unwrap();
     let (json, hgrm) = (dir.path().join("b.json"), dir.path().join("hgrm"));
-    let prefix = format!("hilbb{}_", std::process::id());
+    let d = Domain::new();
     let o = Command::new(env!("CARGO_BIN_EXE_hil"))
         .args(["bench", "--bridge", "--laws", "lqr", "--syncs", "lockstep"])
         .args(["--waits", "hybrid", "--baselines", "none", "--quick"])
-        .args(["--iox2-prefix", &prefix, "--udp-port", "48700"])
+        .args(["--udp-port", "48700"])
+        .args(d.args())
         .args([
             "--json",
             json.to_str().unwrap(),
@@ -190,7 +188,7 @@ fn bench_bridge_adds_the_round_trip_through_the_bridge_next_to_its_iceoryx2_twin
 fn a_failed_case_is_reported_with_its_error_and_the_other_cases_are_still_measured() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("b.json");
-    let prefix = format!("hilbf{}_", std::process::id());
+    let d = Domain::new();
     // The udp case (the second, ports BASE + 2 and BASE + 3) finds its plant's port taken: a
     // real failure of that case alone (the iceoryx2 and uds cases use no UDP port).
     let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -198,7 +196,8 @@ fn a_failed_case_is_reported_with_its_error_and_the_other_cases_are_still_measur
     let o = Command::new(env!("CARGO_BIN_EXE_hil"))
         .args(["bench", "--laws", "lqr", "--syncs", "lockstep"])
         .args(["--waits", "hybrid", "--baselines", "udp,uds", "--quick"])
-        .args(["--iox2-prefix", &prefix, "--udp-port", &base.to_string()])
+        .args(["--udp-port", &base.to_string()])
+        .args(d.args())
         .args(["--json", json.to_str().unwrap()])
         .output()
         .unwrap();
@@ -256,4 +255,6 @@ fn a_failed_case_is_reported_with_its_error_and_the_other_cases_are_still_measur
     let ratios = v["ratios"].as_array().unwrap();
     assert_eq!(ratios.len(), 1, "only the measured baseline: {ratios:?}");
     assert_eq!(ratios[0]["baseline"], "lqr/lockstep/hybrid/uds");
+    // Every case, the failed one too, cleaned up after itself in the bench's domain.
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
 }

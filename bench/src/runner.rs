@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use hil_common::histogram::LatencyHistogram;
+use hil_common::ipc::IpcOptions;
 use serde_json::Value;
 
 use crate::BenchError;
@@ -34,8 +35,8 @@ pub struct RunOptions {
     pub bridge_cpus: (usize, usize),
     pub rt_priority: Option<i32>,
     pub cpu_dma_latency: Option<i32>,
-    /// The iceoryx2 domain of the benchmark.
-    pub prefix: String,
+    /// The iceoryx2 domain of the benchmark: its prefix, and its folder if not iceoryx2's own.
+    pub ipc: IpcOptions,
     /// UDP ports from here, two per case.
     pub udp_base_port: u16,
 }
@@ -235,7 +236,7 @@ fn limit(opts: &RunOptions) -> Duration {
 
 /// The options every process of a case takes.
 fn common_args(opts: &RunOptions, case: &Case, index: usize) -> Vec<String> {
-    vec![
+    let mut args: Vec<String> = vec![
         "--law".into(),
         case.law.clone(),
         "--duration".into(),
@@ -251,12 +252,16 @@ fn common_args(opts: &RunOptions, case: &Case, index: usize) -> Vec<String> {
         "--run-id".into(),
         format!("bench-{index}"),
         "--iox2-prefix".into(),
-        opts.prefix.clone(),
+        opts.ipc.prefix.clone(),
         "--peer-timeout".into(),
         PEER_TIMEOUT_S.into(),
         "--histograms".into(),
         "--json".into(),
-    ]
+    ];
+    if let Some(root) = &opts.ipc.root {
+        args.extend(["--iox2-root".into(), root.clone()]);
+    }
+    args
 }
 
 /// Whether SCHED_FIFO is asked for in `case`: spinning under SCHED_FIFO with RT throttling on
