@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use hil_common::histogram::LatencyHistogram;
+use hil_common::ipc::IpcOptions;
 use serde_json::Value;
 
 use crate::BenchError;
@@ -34,8 +35,8 @@ pub struct RunOptions {
     pub bridge_cpus: (usize, usize),
     pub rt_priority: Option<i32>,
     pub cpu_dma_latency: Option<i32>,
-    /// The iceoryx2 domain of the benchmark.
-    pub prefix: String,
+    /// The iceoryx2 domain of the benchmark: its prefix, and its folder if not iceoryx2's own.
+    pub ipc: IpcOptions,
     /// UDP ports from here, two per case.
     pub udp_base_port: u16,
 }
@@ -107,14 +108,15 @@ fn start(role: &'static str, mut cmd: Command) -> Result<Running, BenchError> {
     })
 }
 
-/// The last line of `stderr` that names an error.
+/// The last line of `stderr` that names an error (less the `error: ` the report adds itself).
 fn last_error(stderr: &[u8]) -> String {
-    String::from_utf8_lossy(stderr)
+    let text = String::from_utf8_lossy(stderr);
+    let line = text
         .lines()
         .rev()
         .find(|l| l.contains("error"))
-        .unwrap_or("")
-        .to_owned()
+        .unwrap_or("");
+    line.strip_prefix("error: ").unwrap_or(line).to_owned()
 }
 
 /// Waits for every process of `case`; their JSON reports, in order. The first one to fail (or
@@ -133,7 +135,7 @@ fn supervise(
             {
                 p.exited = Some(status);
                 if !status.success() && failed.is_none() {
-                    failed = Some((i, String::new()));
+                    failed = Some((i, format!("exited ({status})")));
                 }
             }
         }
@@ -165,8 +167,14 @@ fn supervise(
         })
         .collect();
     if let Some((i, message)) = failed {
+        // A process that died without a word (a signal, say) is known by its exit status.
         let (role, message) = match procs.get(i) {
-            Some(p) => (p.role, last_error(&outputs[i].1)),
+            Some(p) => (
+                p.role,
+                Some(last_error(&outputs[i].1))
+                    .filter(|e| !e.is_empty())
+                    .unwrap_or(message),
+            ),
             None => ("supervisor", message),
         };
         return Err(BenchError::Case {
@@ -228,7 +236,7 @@ fn limit(opts: &RunOptions) -> Duration {
 
 /// The options every process of a case takes.
 fn common_args(opts: &RunOptions, case: &Case, index: usize) -> Vec<String> {
-    vec![
+    let mut args: Vec<String> = vec![
         "--law".into(),
         case.law.clone(),
         "--duration".into(),
@@ -244,12 +252,16 @@ fn common_args(opts: &RunOptions, case: &Case, index: usize) -> Vec<String> {
         "--run-id".into(),
         format!("bench-{index}"),
         "--iox2-prefix".into(),
-        opts.prefix.clone(),
+        opts.ipc.prefix.clone(),
         "--peer-timeout".into(),
         PEER_TIMEOUT_S.into(),
         "--histograms".into(),
         "--json".into(),
-    ]
+    ];
+    if let Some(root) = &opts.ipc.root {
+        args.extend(["--iox2-root".into(), root.clone()]);
+    }
+    args
 }
 
 /// Whether SCHED_FIFO is asked for in `case`: spinning under SCHED_FIFO with RT throttling on

@@ -7,6 +7,7 @@ use clap::Args;
 use hil_bench::case::{matrix, with_bridge};
 use hil_bench::runner::RunOptions;
 use hil_bench::{BenchOptions, report};
+use hil_common::ipc::IpcOptions;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{Failure, input, runtime};
@@ -21,6 +22,10 @@ const BASELINES: [&str; 2] = ["udp", "uds"];
 /// sockets and the floor (raw iceoryx2 round trip, bare timer loop); with `--bridge`, the round
 /// trip through `hil bridge` and `hil vehicle` (MAVLink over UDP) beside the iceoryx2 lockstep
 /// loop.
+///
+/// A case that fails (a peer that does not start, a port in use) is reported in the table and
+/// in the JSON (`cases[i].error`, no figures) and the others run on; the command then exits
+/// with 1, after printing and writing everything.
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:\n  \
     hil bench --quick\n  \
@@ -80,6 +85,9 @@ pub struct BenchArgs {
     /// The iceoryx2 domain of the benchmark.
     #[arg(long, default_value = "hil_bench_", value_name = "PREFIX")]
     pub iox2_prefix: String,
+    /// iceoryx2 folder (default: iceoryx2's own, /tmp/iceoryx2).
+    #[arg(long, value_name = "DIR", value_parser = super::process_args::iox2_root)]
+    pub iox2_root: Option<String>,
     /// UDP ports used from here (two per case).
     #[arg(long, default_value_t = 47900, value_name = "PORT", value_parser = clap::value_parser!(u16).range(1..65535), allow_hyphen_values = true)]
     pub udp_port: u16,
@@ -112,9 +120,11 @@ fn rate(s: &str) -> Result<f64, String> {
 }
 
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
-    hil_common::ipc::IpcOptions::with_prefix(&args.iox2_prefix)
-        .config()
-        .map_err(input)?;
+    let ipc = IpcOptions {
+        prefix: args.iox2_prefix.clone(),
+        root: args.iox2_root.clone(),
+    };
+    ipc.config().map_err(input)?;
     let duration = if args.quick { 2.0 } else { args.duration };
     let baselines: Vec<String> = args
         .baselines
@@ -157,7 +167,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             bridge_cpus,
             rt_priority: args.rt_priority,
             cpu_dma_latency: args.cpu_dma_latency,
-            prefix: args.iox2_prefix.clone(),
+            ipc,
             udp_base_port: args.udp_port,
         },
         floor_round_trips: if args.quick { 20_000 } else { 200_000 },
@@ -186,6 +196,20 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     }
     if let Some(png) = &args.plot {
         bench.plot(png).map_err(runtime)?;
+    }
+    // Everything measured is out; the exit code still says that not every case was.
+    let failed: Vec<String> = bench
+        .report
+        .failed()
+        .map(|c| format!("{}: {}", c.name, c.error.as_deref().unwrap_or("")))
+        .collect();
+    if !failed.is_empty() {
+        return Err(runtime(anyhow!(
+            "{} of {} cases failed (the others are reported): {}",
+            failed.len(),
+            bench.report.cases.len(),
+            failed.join("; ")
+        )));
     }
     Ok(())
 }
