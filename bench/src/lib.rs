@@ -29,11 +29,8 @@ use runner::{CaseResult, RunOptions};
 
 #[derive(Debug, Error)]
 pub enum BenchError {
-    #[error("cannot start `hil {role}`: {source}")]
-    Spawn {
-        role: String,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Spawn(#[from] hil_common::supervisor::SupervisorError),
     #[error("case {case}: the {role} failed: {message}")]
     Case {
         case: String,

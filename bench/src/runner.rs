@@ -4,16 +4,13 @@
 //! MAVLink over UDP on 127.0.0.1 between them, and the same `hil controller`.
 
 use std::collections::BTreeMap;
-use std::io::Read;
-use std::os::unix::process::CommandExt as _;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::IpcOptions;
+use hil_common::supervisor::{ChildId, ChildSpec, Finished, Supervisor};
 use serde_json::Value;
 
 use crate::BenchError;
@@ -69,79 +66,28 @@ fn histograms(figures: &Value, into: &mut BTreeMap<String, Histogram<u64>>, pref
     }
 }
 
-/// A process of a case, its stdout and stderr read on threads of their own (so that no pipe
-/// fills while another process is waited for).
-struct Running {
-    role: &'static str,
-    child: Child,
-    stdout: Option<JoinHandle<Vec<u8>>>,
-    stderr: Option<JoinHandle<Vec<u8>>>,
-    exited: Option<std::process::ExitStatus>,
-}
-
-fn drain(pipe: Option<impl Read + Send + 'static>) -> Option<JoinHandle<Vec<u8>>> {
-    pipe.map(|mut p| {
-        std::thread::spawn(move || {
-            let mut v = Vec::new();
-            let _ = p.read_to_end(&mut v);
-            v
-        })
-    })
-}
-
-fn start(role: &'static str, mut cmd: Command) -> Result<Running, BenchError> {
-    let mut child = cmd
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|source| BenchError::Spawn {
-            role: role.to_owned(),
-            source,
-        })?;
-    Ok(Running {
-        role,
-        stdout: drain(child.stdout.take()),
-        stderr: drain(child.stderr.take()),
-        child,
-        exited: None,
-    })
-}
-
-/// The last line of `stderr` that names an error (less the `error: ` the report adds itself).
-fn last_error(stderr: &[u8]) -> String {
-    let text = String::from_utf8_lossy(stderr);
-    let line = text
-        .lines()
-        .rev()
-        .find(|l| l.contains("error"))
-        .unwrap_or("");
-    line.strip_prefix("error: ").unwrap_or(line).to_owned()
-}
-
-/// Waits for every process of `case`; their JSON reports, in order. The first one to fail (or
+/// Waits for every child of `case`; their JSON reports, in order. The first one to fail (or
 /// the deadline) ends the others: a bridge with no vehicle, say, would wait forever.
 fn supervise(
     case: &Case,
-    mut procs: Vec<Running>,
+    sup: &mut Supervisor,
+    ids: &[ChildId],
     limit: Duration,
 ) -> Result<Vec<Value>, BenchError> {
     let deadline = Instant::now() + limit;
-    let mut failed: Option<(usize, String)> = None;
-    while failed.is_none() && procs.iter().any(|p| p.exited.is_none()) {
-        for (i, p) in procs.iter_mut().enumerate() {
-            if p.exited.is_none()
-                && let Ok(Some(status)) = p.child.try_wait()
+    let mut failed: Option<(String, String)> = None;
+    while failed.is_none() && ids.iter().any(|&id| sup.alive(id)) {
+        for &id in ids {
+            if let Some(status) = sup.status(id)
+                && !status.success()
+                && failed.is_none()
             {
-                p.exited = Some(status);
-                if !status.success() && failed.is_none() {
-                    failed = Some((i, format!("exited ({status})")));
-                }
+                failed = Some((sup.role(id).to_owned(), sup.failure(id)));
             }
         }
         if failed.is_none() && Instant::now() > deadline {
             failed = Some((
-                usize::MAX,
+                "supervisor".into(),
                 format!("the processes did not finish within {} s", limit.as_secs()),
             ));
         }
@@ -149,83 +95,28 @@ fn supervise(
             std::thread::sleep(Duration::from_millis(5));
         }
     }
-    for p in &mut procs {
-        if p.exited.is_none() {
-            // Only the processes this case started, by their own handles.
-            let _ = p.child.kill();
-            p.exited = p.child.wait().ok();
-        }
-    }
-    let outputs: Vec<(Vec<u8>, Vec<u8>)> = procs
-        .iter_mut()
-        .map(|p| {
-            let join = |h: Option<JoinHandle<Vec<u8>>>| h.and_then(|h| h.join().ok());
-            (
-                join(p.stdout.take()).unwrap_or_default(),
-                join(p.stderr.take()).unwrap_or_default(),
-            )
-        })
-        .collect();
-    if let Some((i, message)) = failed {
-        // A process that died without a word (a signal, say) is known by its exit status.
-        let (role, message) = match procs.get(i) {
-            Some(p) => (
-                p.role,
-                Some(last_error(&outputs[i].1))
-                    .filter(|e| !e.is_empty())
-                    .unwrap_or(message),
-            ),
-            None => ("supervisor", message),
-        };
+    let finished: Vec<Finished> = ids.iter().map(|&id| sup.finish(id)).collect();
+    if let Some((role, message)) = failed {
         return Err(BenchError::Case {
             case: case.name(),
-            role: role.to_owned(),
+            role,
             message,
         });
     }
-    procs
+    finished
         .iter()
-        .zip(&outputs)
-        .map(|(p, (out, _))| {
-            serde_json::from_slice(out).map_err(|e| BenchError::Case {
+        .map(|f| {
+            serde_json::from_slice(&f.stdout).map_err(|e| BenchError::Case {
                 case: case.name(),
-                role: p.role.to_owned(),
+                role: f.role.clone(),
                 message: format!("its report is not JSON: {e}"),
             })
         })
         .collect()
 }
 
-/// `cmd` runs on `cpu` only, with SCHED_FIFO at `fifo` if given, set between fork and exec (so
-/// every thread of the process inherits them): for `hil bridge` and `hil vehicle`, which have no
-/// real-time options of their own. A refused priority is not fatal (as in the other
-/// processes); [`fifo_granted`] tells.
-fn pin_before_exec(cmd: &mut Command, cpu: usize, fifo: Option<i32>) {
-    // SAFETY: a zeroed cpu_set_t is an empty set; CPU_SET only writes inside it.
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    unsafe { libc::CPU_SET(cpu, &mut set) };
-    let param = libc::sched_param {
-        sched_priority: fifo.unwrap_or(0),
-    };
-    // SAFETY: the closure only makes two system calls on values copied in before the fork;
-    // it neither allocates nor locks.
-    unsafe {
-        cmd.pre_exec(move || {
-            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            if fifo.is_some() {
-                libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
-            }
-            Ok(())
-        });
-    }
-}
-
-/// Whether the process `pid` runs under SCHED_FIFO.
-fn fifo_granted(pid: u32) -> bool {
-    // SAFETY: a plain query of another process's policy.
-    unsafe { libc::sched_getscheduler(pid as libc::pid_t) == libc::SCHED_FIFO }
+fn spawn(sup: &mut Supervisor, spec: ChildSpec) -> Result<ChildId, BenchError> {
+    Ok(sup.spawn(spec)?)
 }
 
 /// How long a case may take before it is stopped: the peers' start-up, then the flight (free and
@@ -234,9 +125,9 @@ fn limit(opts: &RunOptions) -> Duration {
     Duration::from_secs_f64(60.0 + 3.0 * opts.duration_s)
 }
 
-/// The options every process of a case takes.
-fn common_args(opts: &RunOptions, case: &Case, index: usize) -> Vec<String> {
-    let mut args: Vec<String> = vec![
+/// The options every process of a case takes: the flight and the loop.
+fn common_args(opts: &RunOptions, case: &Case) -> Vec<String> {
+    vec![
         "--law".into(),
         case.law.clone(),
         "--duration".into(),
@@ -249,14 +140,20 @@ fn common_args(opts: &RunOptions, case: &Case, index: usize) -> Vec<String> {
         case.sync.clone(),
         "--wait".into(),
         case.wait.clone(),
-        "--run-id".into(),
-        format!("bench-{index}"),
-        "--iox2-prefix".into(),
-        opts.ipc.prefix.clone(),
         "--peer-timeout".into(),
         PEER_TIMEOUT_S.into(),
         "--histograms".into(),
         "--json".into(),
+    ]
+}
+
+/// Where the processes of a case that speak iceoryx2 meet: the run id and the domain.
+fn domain_args(opts: &RunOptions, index: usize) -> Vec<String> {
+    let mut args: Vec<String> = vec![
+        "--run-id".into(),
+        format!("bench-{index}"),
+        "--iox2-prefix".into(),
+        opts.ipc.prefix.clone(),
     ];
     if let Some(root) = &opts.ipc.root {
         args.extend(["--iox2-root".into(), root.clone()]);
@@ -291,7 +188,8 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
     }
     let fifo = fifo(opts, case);
     let port = opts.udp_base_port.saturating_add((2 * index) as u16);
-    let mut common = common_args(opts, case, index);
+    let mut common = common_args(opts, case);
+    common.extend(domain_args(opts, index));
     common.extend([
         "--transport".into(),
         case.transport.clone(),
@@ -300,16 +198,16 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
     ]);
     let rt = rt_args(opts, fifo);
     let command = |role: &str, cpu: usize| {
-        let mut c = Command::new(&opts.exe);
-        c.arg(role)
-            .args(&common)
-            .args(&rt)
-            .args(["--cpu", &cpu.to_string()]);
-        c
+        let mut args = vec![role.to_owned()];
+        args.extend(common.iter().cloned());
+        args.extend(rt.iter().cloned());
+        args.extend(["--cpu".into(), cpu.to_string()]);
+        ChildSpec::new(role, &opts.exe, args)
     };
-    let plant = start("plant", command("plant", opts.cpus.0))?;
-    let controller = start("controller", command("controller", opts.cpus.1))?;
-    let mut reports = supervise(case, vec![plant, controller], limit(opts))?.into_iter();
+    let mut sup = Supervisor::new();
+    let plant = spawn(&mut sup, command("plant", opts.cpus.0))?;
+    let controller = spawn(&mut sup, command("controller", opts.cpus.1))?;
+    let mut reports = supervise(case, &mut sup, &[plant, controller], limit(opts))?.into_iter();
     let (plant, controller) = (
         reports.next().unwrap_or_default(),
         reports.next().unwrap_or_default(),
@@ -338,41 +236,49 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
 fn run_bridge_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResult, BenchError> {
     let fifo = fifo(opts, case);
     let port = opts.udp_base_port.saturating_add((2 * index) as u16);
-    let common = common_args(opts, case, index);
-    let peer = |role: &str, link: String, cpu: usize| {
-        let mut c = Command::new(&opts.exe);
-        c.arg(role).args(&common).args(["--link", &link]);
-        pin_before_exec(&mut c, cpu, opts.rt_priority.filter(|_| fifo));
-        c
+    let common = common_args(opts, case);
+    let domain = domain_args(opts, index);
+    // `hil bridge` and `hil vehicle` have no real-time options: the supervisor pins them and
+    // sets their priority before they start. The vehicle speaks no iceoryx2.
+    let peer = |role: &str, link: String, cpu: usize, in_domain: bool| {
+        let mut args = vec![role.to_owned()];
+        args.extend(common.iter().cloned());
+        if in_domain {
+            args.extend(domain.iter().cloned());
+        }
+        args.extend(["--link".into(), link]);
+        ChildSpec::new(role, &opts.exe, args).pinned(cpu, opts.rt_priority.filter(|_| fifo))
     };
     let (bridge_cpu, vehicle_cpu) = opts.bridge_cpus;
-    let vehicle = start(
-        "vehicle",
+    let mut sup = Supervisor::new();
+    let vehicle = spawn(
+        &mut sup,
         peer(
             "vehicle",
             format!("udp-listen://127.0.0.1:{port}"),
             vehicle_cpu,
+            false,
         ),
     )?;
-    let bridge = start(
-        "bridge",
-        peer("bridge", format!("udp://127.0.0.1:{port}"), bridge_cpu),
+    let bridge = spawn(
+        &mut sup,
+        peer("bridge", format!("udp://127.0.0.1:{port}"), bridge_cpu, true),
     )?;
     if fifo {
-        for p in [&vehicle, &bridge] {
-            if !fifo_granted(p.child.id()) {
-                tracing::warn!("bench: SCHED_FIFO refused to `hil {}`", p.role);
+        for id in [vehicle, bridge] {
+            if !sup.fifo_granted(id) {
+                tracing::warn!("bench: SCHED_FIFO refused to `hil {}`", sup.role(id));
             }
         }
     }
-    let mut controller = Command::new(&opts.exe);
-    controller
-        .arg("controller")
-        .args(&common)
-        .args(rt_args(opts, fifo))
-        .args(["--cpu", &opts.cpus.1.to_string()]);
-    let controller = start("controller", controller)?;
-    let mut reports = supervise(case, vec![vehicle, bridge, controller], limit(opts))?.into_iter();
+    let mut args = vec!["controller".to_owned()];
+    args.extend(common.iter().cloned());
+    args.extend(domain.iter().cloned());
+    args.extend(rt_args(opts, fifo));
+    args.extend(["--cpu".into(), opts.cpus.1.to_string()]);
+    let controller = spawn(&mut sup, ChildSpec::new("controller", &opts.exe, args))?;
+    let mut reports =
+        supervise(case, &mut sup, &[vehicle, bridge, controller], limit(opts))?.into_iter();
     let (vehicle, bridge, controller) = (
         reports.next().unwrap_or_default(),
         reports.next().unwrap_or_default(),

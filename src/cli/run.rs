@@ -1,13 +1,8 @@
 //! `hil run`: the plant and the controller as two child processes of this binary, supervised.
 
-use std::collections::VecDeque;
-use std::io::{BufRead, BufReader, Read};
 use std::os::unix::process::ExitStatusExt;
 use std::path::PathBuf;
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context, anyhow};
 use clap::Args;
@@ -16,6 +11,7 @@ use hil_common::log_writer::{EndRecord, end_record_path};
 use hil_common::messages::State as StateMsg;
 use hil_common::report::FlightSummary;
 use hil_common::shutdown::Shutdown;
+use hil_common::supervisor::{ChildSpec, Finished, StderrTo, Supervisor};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 
@@ -86,135 +82,23 @@ pub fn cpus(s: &str) -> Result<(usize, usize), String> {
     ))
 }
 
-/// A child process, its stdout (the JSON) and the tail of its stderr.
-struct Proc {
-    name: &'static str,
-    child: Child,
-    stdout: Option<JoinHandle<String>>,
-    stderr: Option<JoinHandle<()>>,
-    tail: Arc<Mutex<VecDeque<String>>>,
-    status: Option<ExitStatus>,
+/// How a child of `hil run` is started: this binary's `name` subcommand, its stderr printed
+/// above the progress bar with its name in front.
+fn spec(name: &'static str, args: &[String], bar: &ProgressBar) -> Result<ChildSpec, Failure> {
+    let exe = super::exe::hil_exe()
+        .context("cannot find the hil binary")
+        .map_err(runtime)?;
+    let b = bar.clone();
+    let mut all = vec![name.to_owned()];
+    all.extend_from_slice(args);
+    Ok(ChildSpec::new(name, exe, all).stderr(StderrTo::Forward(Box::new(move |line| {
+        b.suspend(|| eprintln!("[{name}] {line}"))
+    }))))
 }
 
-const TAIL_LINES: usize = 20;
-
-impl Proc {
-    fn spawn(name: &'static str, args: &[String], bar: &ProgressBar) -> Result<Self, Failure> {
-        let exe = super::exe::hil_exe()
-            .context("cannot find the hil binary")
-            .map_err(runtime)?;
-        let mut child = Command::new(exe)
-            .arg(name)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .with_context(|| format!("cannot start `hil {name}`"))
-            .map_err(runtime)?;
-        let mut out = child
-            .stdout
-            .take()
-            .ok_or_else(|| runtime(anyhow!("no stdout of {name}")))?;
-        let err = child
-            .stderr
-            .take()
-            .ok_or_else(|| runtime(anyhow!("no stderr of {name}")))?;
-        let stdout = std::thread::spawn(move || {
-            let mut s = String::new();
-            let _ = out.read_to_string(&mut s);
-            s
-        });
-        let tail = Arc::new(Mutex::new(VecDeque::new()));
-        let (t, b) = (Arc::clone(&tail), bar.clone());
-        let stderr = std::thread::spawn(move || {
-            for line in BufReader::new(err).lines().map_while(Result::ok) {
-                b.suspend(|| eprintln!("[{name}] {line}"));
-                if let Ok(mut t) = t.lock() {
-                    if t.len() == TAIL_LINES {
-                        t.pop_front();
-                    }
-                    t.push_back(line);
-                }
-            }
-        });
-        Ok(Self {
-            name,
-            child,
-            stdout: Some(stdout),
-            stderr: Some(stderr),
-            tail,
-            status: None,
-        })
-    }
-
-    fn poll(&mut self) -> Option<ExitStatus> {
-        if self.status.is_none() {
-            self.status = self.child.try_wait().ok().flatten();
-        }
-        self.status
-    }
-
-    fn signal(&self, sig: i32) {
-        if self.status.is_none() {
-            // Safety: kill(2) on our own child's pid.
-            unsafe {
-                libc::kill(self.child.id() as i32, sig);
-            }
-        }
-    }
-
-    /// Waits up to `grace` for the child to exit on its own, then SIGTERM, then SIGKILL.
-    fn stop(&mut self, grace: Duration) {
-        let deadline = Instant::now() + grace;
-        while self.poll().is_none() && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        if self.poll().is_none() {
-            self.signal(libc::SIGTERM);
-            let deadline = Instant::now() + Duration::from_secs(5);
-            while self.poll().is_none() && Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-        }
-        if self.poll().is_none() {
-            let _ = self.child.kill();
-            self.status = self.child.wait().ok();
-        }
-    }
-
-    /// The JSON it printed, once it has exited.
-    fn output(&mut self) -> Option<Value> {
-        if let Some(h) = self.stderr.take() {
-            let _ = h.join();
-        }
-        let text = self
-            .stdout
-            .take()
-            .and_then(|h| h.join().ok())
-            .unwrap_or_default();
-        serde_json::from_str(&text).ok()
-    }
-
-    fn failure(&self) -> String {
-        let tail = self
-            .tail
-            .lock()
-            .map(|t| t.iter().cloned().collect::<Vec<_>>())
-            .unwrap_or_default();
-        let last = tail
-            .iter()
-            .rev()
-            .find(|l| l.contains("error"))
-            .or(tail.last())
-            .cloned();
-        let status = self.status.map_or("unknown".into(), |s| s.to_string());
-        format!(
-            "the {} process failed ({status}): {}",
-            self.name,
-            last.unwrap_or_default()
-        )
-    }
+/// The JSON report a finished child printed.
+fn report(f: &Finished) -> Option<Value> {
+    serde_json::from_slice(&f.stdout).ok()
 }
 
 /// The arguments both children get: the flight and the run.
@@ -285,8 +169,13 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
         args.run.sync_name()
     ));
 
-    let mut plant = Proc::spawn("plant", &plant_args, &bar)?;
-    let mut ctl = Proc::spawn("controller", &ctl_args, &bar)?;
+    let mut sup = Supervisor::new();
+    let plant = sup
+        .spawn(spec("plant", &plant_args, &bar)?)
+        .map_err(runtime)?;
+    let ctl = sup
+        .spawn(spec("controller", &ctl_args, &bar)?)
+        .map_err(runtime)?;
     // Watches the State topic for the progress bar; a third reader the loops never wait for.
     // Not flat out: a flight of a fraction of a second needs no bar, and every extra reader
     // costs the publisher a little on each sample.
@@ -316,31 +205,33 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
         }
         if shutdown.requested() && !interrupted {
             interrupted = true;
-            plant.signal(libc::SIGTERM);
-            ctl.signal(libc::SIGTERM);
+            sup.signal(plant, libc::SIGTERM);
+            sup.signal(ctl, libc::SIGTERM);
         }
-        let (ps, cs) = (plant.poll(), ctl.poll());
+        let (ps, cs) = (sup.status(plant), sup.status(ctl));
         if let Some(s) = ps
             && !s.success()
         {
-            ctl.stop(Duration::ZERO);
-            break Some(plant.failure());
+            let why = sup.failure(plant);
+            sup.stop(ctl, Duration::ZERO);
+            break Some(why);
         }
         if let Some(s) = cs
             && !s.success()
         {
-            plant.stop(Duration::ZERO);
-            break Some(ctl.failure());
+            let why = sup.failure(ctl);
+            sup.stop(plant, Duration::ZERO);
+            break Some(why);
         }
         match (ps, cs) {
             (Some(_), Some(_)) => break None,
             // The plant is done: the controller follows on the end of run (or its peer timeout).
             (Some(_), None) => {
-                ctl.stop(args.run.peer_timeout() + Duration::from_secs(1));
-                if let Some(s) = ctl.status
+                sup.stop(ctl, args.run.peer_timeout() + Duration::from_secs(1));
+                if let Some(s) = sup.status(ctl)
                     && !s.success()
                 {
-                    break Some(ctl.failure());
+                    break Some(sup.failure(ctl));
                 }
                 break None;
             }
@@ -350,11 +241,12 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     bar.finish_and_clear();
     drop(observer);
     leave_domain(&config);
+    let (pf, cf) = (sup.finish(plant), sup.finish(ctl));
     // A plant killed by a signal could not say so next to its log: say it for it.
-    if let (Some(path), Some(sig)) = (&log, plant.status.and_then(|s| s.signal()))
+    if let (Some(path), Some(sig)) = (&log, pf.status.and_then(|s| s.signal()))
         && !end_record_path(path).exists()
     {
-        match EndRecord::of_killed(path, plant.child.id(), sig) {
+        match EndRecord::of_killed(path, pf.pid, sig) {
             Ok(r) => {
                 if let Err(e) = r.write(path) {
                     tracing::warn!("run: {e}");
@@ -364,7 +256,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
         }
     }
 
-    let (pv, cv) = (plant.output(), ctl.output());
+    let (pv, cv) = (report(&pf), report(&cf));
     if let Some(msg) = failed {
         return Err(runtime(anyhow!(msg)));
     }
