@@ -54,6 +54,8 @@ impl Flight {
             dt: self.timing.dt(),
             initial,
             disturbance: self.config.disturbance,
+            // The paper's free space: `hil sim` reproduces the paper, and lockstep reproduces it.
+            ground: false,
         };
         Ok(Plant::new(self.config.params, opts)?)
     }

@@ -172,6 +172,14 @@ impl VehicleCodec {
         }
     }
 
+    /// The vehicle's time now (µs): commands answering a later time are for another session of
+    /// it, and dropped (ArduPilot's servo packets carry no time: nothing to check there).
+    pub fn set_clock(&mut self, now_usec: u64) {
+        if let VehicleCodec::Mavlink(m) = self {
+            m.set_clock(now_usec);
+        }
+    }
+
     pub fn feed(&mut self, bytes: &[u8], omega_max: f64, on_cmd: &mut dyn FnMut(Received)) {
         match self {
             VehicleCodec::Mavlink(m) => m.feed(bytes, &mut |f| {

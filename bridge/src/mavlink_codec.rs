@@ -559,6 +559,9 @@ pub struct MavlinkVehicle {
     framer: Framer,
     drops: DropCounts,
     peer: Peer,
+    /// The simulator's own time (µs), once told: a command answering a later time is not for
+    /// this session of it.
+    now_usec: Option<u64>,
 }
 
 impl MavlinkVehicle {
@@ -578,7 +581,15 @@ impl MavlinkVehicle {
                 last_time: None,
                 frames_ok: 0,
             },
+            now_usec: None,
         }
+    }
+
+    /// The simulator's time now (µs): from here on, a command answering a later time is
+    /// dropped as [`Drop::FutureTime`] rather than taken as the newest (after which every command
+    /// answering the simulator's real, earlier time would look stale).
+    pub fn set_clock(&mut self, now_usec: u64) {
+        self.now_usec = Some(now_usec);
     }
 
     /// Appends one HIL_STATE_QUATERNION (or ODOMETRY) frame of the model state `state` (z up)
@@ -654,17 +665,23 @@ impl MavlinkVehicle {
             framer,
             drops,
             peer,
+            now_usec,
             ..
         } = self;
+        let now = *now_usec;
         framer.feed(bytes, drops, |frame, drops| {
-            match Self::actuators(peer, &frame) {
+            match Self::actuators(peer, now, &frame) {
                 Ok(a) => on_actuators(a),
                 Err(why) => drops.count(why),
             }
         });
     }
 
-    fn actuators(peer: &mut Peer, frame: &Frame<'_>) -> Result<ActuatorFrame, Drop> {
+    fn actuators(
+        peer: &mut Peer,
+        now_usec: Option<u64>,
+        frame: &Frame<'_>,
+    ) -> Result<ActuatorFrame, Drop> {
         peer.check_system(frame.sysid)?;
         if frame.msgid != HIL_ACTUATOR_CONTROLS_DATA::ID {
             return Err(Drop::Unused);
@@ -679,6 +696,10 @@ impl MavlinkVehicle {
             mode: m.mode.bits(),
             flags: m.flags.bits(),
         };
+        peer.check_system(frame.sysid)?;
+        if now_usec.is_some_and(|now| a.time_usec > now) {
+            return Err(Drop::FutureTime);
+        }
         peer.accept(frame.sysid, a.time_usec, a.lockstep())?;
         Ok(a)
     }

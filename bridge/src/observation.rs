@@ -43,6 +43,10 @@ pub enum Drop {
     BadValue,
     /// A state whose time stamp does not advance past the last one.
     StaleTime,
+    /// A command answering a time the receiving simulator has not reached: it is for another
+    /// session of it (the motors-off a bridge resends while its vehicle is away carry the time
+    /// of the vehicle that died; a restarted one starts again at 0).
+    FutureTime,
     /// A line or frame longer than the codec accepts.
     TooLong,
 }
@@ -56,6 +60,7 @@ pub struct DropCounts {
     pub unused: u64,
     pub bad_value: u64,
     pub stale_time: u64,
+    pub future_time: u64,
     pub too_long: u64,
     /// Bytes skipped while looking for the start of a frame.
     pub bytes_skipped: u64,
@@ -70,6 +75,7 @@ impl DropCounts {
             Drop::Unused => self.unused += 1,
             Drop::BadValue => self.bad_value += 1,
             Drop::StaleTime => self.stale_time += 1,
+            Drop::FutureTime => self.future_time += 1,
             Drop::TooLong => self.too_long += 1,
         }
     }
@@ -81,6 +87,7 @@ impl DropCounts {
             + self.unused
             + self.bad_value
             + self.stale_time
+            + self.future_time
             + self.too_long
     }
 }

@@ -40,6 +40,8 @@ pub struct VehicleOptions {
     pub wait: WaitStrategy,
     pub params: Params,
     pub disturbance: Disturbance,
+    /// A floor at z = 0 ([`hil_plant::plant::PlantOptions::ground`]).
+    pub ground: bool,
     pub reference: Reference,
     pub timing: Timing,
     pub law: String,
@@ -119,6 +121,9 @@ struct Vehicle<'a> {
     next_status_ns: u64,
 }
 
+/// How often a vehicle waiting for its first command sends its state again (ns).
+const RESEND_NS: u64 = 20_000_000;
+
 pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, VehicleError> {
     let wire = wire::open(&opts.link, opts.bind)?;
     tracing::info!("vehicle: {} over {}", opts.protocol.name(), wire.describe());
@@ -129,6 +134,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
             dt: opts.timing.dt(),
             initial: state::at_rest(start.p[0], start.p[1], start.p[2], start.psi),
             disturbance: opts.disturbance,
+            ground: opts.ground,
         },
     )?;
     let (rows, writer) = match &opts.log {
@@ -221,6 +227,9 @@ impl Vehicle<'_> {
 
     /// One read of the wire; an oversized datagram is dropped whole and counted.
     fn recv(&mut self, timeout: Duration) -> Result<Option<usize>, VehicleError> {
+        // What is read now is decoded at the vehicle's present time.
+        let now = self.time_usec();
+        self.codec.set_clock(now);
         match self.wire.recv(&mut self.buf, timeout) {
             Ok(n) => Ok(n),
             Err(WireError::Truncated { .. }) => {
@@ -289,9 +298,13 @@ impl Vehicle<'_> {
     }
 
     /// Waits for a command `wanted` accepts, up to the peer timeout.
+    /// With `resend`, the current state goes out again every [`RESEND_NS`] meanwhile: a
+    /// vehicle behind `udp-listen` learns where the bridge is only from the bridge's first
+    /// datagram, so its first state may have gone nowhere.
     fn wait_command(
         &mut self,
         wanted: &dyn Fn(&Received) -> bool,
+        resend: bool,
     ) -> Result<Option<Received>, VehicleError> {
         let start = monotonic_ns();
         let limit = self.opts.peer_timeout.as_nanos() as u64;
@@ -299,6 +312,9 @@ impl Vehicle<'_> {
         loop {
             if self.shutdown.requested() {
                 return Ok(None);
+            }
+            if resend && monotonic_ns().saturating_sub(self.sent_ns) > RESEND_NS {
+                self.send_state()?;
             }
             let mut got = None;
             if let Some(n) = self.recv(Duration::from_millis(1))? {
@@ -326,7 +342,7 @@ impl Vehicle<'_> {
         let mut last_frame: Option<u32> = None;
         if json {
             // The bridge's first packet only starts the physics: answer it with state 0.
-            let Some(first) = self.wait_command(&|_| true)? else {
+            let Some(first) = self.wait_command(&|_| true, false)? else {
                 return Ok("signal");
             };
             last_frame = first.frame_count;
@@ -379,7 +395,7 @@ impl Vehicle<'_> {
                 (None, Some(fc)) => lf.is_none_or(|l| fc != l),
                 _ => false,
             };
-            let Some(cmd) = self.wait_command(&wanted)? else {
+            let Some(cmd) = self.wait_command(&wanted, false)? else {
                 return Ok("signal");
             };
             self.round_trip.record(monotonic_ns() - self.sent_ns);
@@ -403,7 +419,7 @@ impl Vehicle<'_> {
         ))?;
         // Announce ourselves, then fly once the bridge answers.
         self.send_state()?;
-        let Some(first) = self.wait_command(&|_| true)? else {
+        let Some(first) = self.wait_command(&|_| true, true)? else {
             return Ok("signal");
         };
         self.apply(&first);

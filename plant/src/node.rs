@@ -79,6 +79,8 @@ pub struct PlantNodeOptions {
     pub rt: RtRequest,
     pub params: Params,
     pub disturbance: Disturbance,
+    /// A floor at z = 0 ([`crate::plant::PlantOptions::ground`]).
+    pub ground: bool,
     pub reference: Reference,
     pub timing: Timing,
     /// The law the controller flies, for the summary.
@@ -305,6 +307,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
             dt: opts.timing.dt(),
             initial: state::at_rest(start.p[0], start.p[1], start.p[2], start.psi),
             disturbance: opts.disturbance,
+            ground: opts.ground,
         },
     )?;
     let (rows, writer) = match &opts.log {

@@ -16,6 +16,8 @@ pub struct PlantOptions {
     /// State at t = 0. Default: at rest at the origin.
     pub initial: State,
     pub disturbance: Disturbance,
+    /// A floor at z = 0 (see [`Plant::step`]). Off: the paper's free space.
+    pub ground: bool,
 }
 
 impl Default for PlantOptions {
@@ -24,6 +26,7 @@ impl Default for PlantOptions {
             dt: 1e-3,
             initial: [0.0; 12],
             disturbance: Disturbance::default(),
+            ground: false,
         }
     }
 }
@@ -60,6 +63,7 @@ pub struct Plant {
     state: State,
     omega: RotorSpeeds,
     inputs: Inputs,
+    ground: bool,
 }
 
 impl Plant {
@@ -88,6 +92,7 @@ impl Plant {
             state: opts.initial,
             omega: [0.0; 4],
             inputs: [0.0; 4],
+            ground: opts.ground,
         })
     }
 
@@ -113,6 +118,13 @@ impl Plant {
     }
 
     /// Advances one RK4 step of `dt` with the rotor speeds held.
+    ///
+    /// With a ground ([`PlantOptions::ground`]), a step that ends below z = 0 ends on the floor
+    /// instead, at rest: the contact is perfectly inelastic and the feet do not slide (z = 0,
+    /// every velocity and angle rate 0) and the body stands level on its legs (φ = θ = 0, ψ
+    /// kept). So a body whose thrust is below its weight rests on the floor, one whose rotors
+    /// stop falls to it and stays there, and one whose vertical thrust exceeds its weight takes
+    /// off from it. Nothing changes while z ≥ 0.
     #[inline]
     pub fn step(&mut self) {
         let h = self.dt;
@@ -129,7 +141,19 @@ impl Plant {
         for i in 0..12 {
             self.state[i] += w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
+        if self.ground && self.state[state::Z] < 0.0 {
+            let s = self.state;
+            self.state = [0.0; 12];
+            for i in [state::X, state::Y, state::PSI] {
+                self.state[i] = s[i];
+            }
+        }
         self.step += 1;
+    }
+
+    /// Whether the body stands on the ground (z = 0 with a ground).
+    pub fn on_ground(&self) -> bool {
+        self.ground && self.state[state::Z] <= 0.0
     }
 
     /// Simulated time of the current state, `steps · dt`.

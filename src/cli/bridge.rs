@@ -94,8 +94,8 @@ pub struct BridgeArgs {
     pub wire: WireArgs,
     #[command(flatten)]
     pub events: EventsArgs,
-    /// No fresh RotorCommand for this long: motors off, disarmed. Default: 3 control periods
-    /// (free), 100ms (lockstep).
+    /// No fresh RotorCommand for this long: motors off, disarmed. Default: 50ms, or 3 control
+    /// periods if longer (free), 100ms (lockstep).
     #[arg(long, value_name = "DURATION", value_parser = duration, allow_hyphen_values = true)]
     pub cmd_timeout: Option<Duration>,
     /// No vehicle state for this long: State published invalid, motors off.
@@ -117,7 +117,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
     let control_rate = flight.timing.control_rate_hz;
     let cmd_timeout = args.cmd_timeout.unwrap_or(match sync {
         SyncMode::Lockstep => Duration::from_millis(100),
-        _ => Duration::from_nanos(3 * flight.timing.control_period_ns()),
+        _ => hil_common::sync::default_lost_timeout(flight.timing.control_period_ns()),
     });
     let opts = BridgeOptions {
         topics: args.run.topics(),
@@ -194,6 +194,7 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
         wait: args.run.wait.into(),
         params: flight.config.params,
         disturbance: flight.config.disturbance,
+        ground: args.run.sync != super::process_args::SyncArg::Lockstep,
         reference: flight.reference,
         timing: flight.timing,
         law: flight.law.to_string(),

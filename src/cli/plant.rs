@@ -83,6 +83,7 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
         rt: args.rt.request(wait, sync != SyncMode::Lockstep || args.realtime),
         params: flight.config.params,
         disturbance: flight.config.disturbance,
+        ground: sync != SyncMode::Lockstep,
         reference: flight.reference,
         timing: flight.timing,
         law: flight.law.to_string(),

@@ -1,29 +1,45 @@
 //! `hil soak`: the free real-time rig for a long time with periodic `kill -9`s and restarts,
 //! and what it cost: kills detected and recovered, steps, overruns, failsafes, memory, files.
 //!
-//! Each victim is killed at a random moment of its period; the survivor must notice (its log
-//! says so), the victim is restarted, and the survivor must see it back. A process killed with
-//! no report still left its figures in its status lines (at most a second old) and its run log.
+//! Each victim is killed at a random moment of its period. Everything is judged from the
+//! processes' events ([`hil_common::events`]), never from their human log:
+//!
+//! * *detected*: the survivor that watches the victim says so (the plant's or the bridge's
+//!   failsafe, the controller's or the bridge's "peer lost");
+//! * *recovered*: the rig flies again after the restart, judged by the flight: the process that
+//!   integrates the body (the plant, or the vehicle behind the bridge) applies fresh commands and
+//!   its tracking error stays within [`RECOVERED_ERROR_M`] for [`RECOVERED_FOR`], within
+//!   [`RECOVERY_DEADLINE`] of the restart.
+//!
+//! A kill that is not recovered is reported with why, and the whole rig is started again, so
+//! that one failure does not hide every later kill.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader, Read};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use clap::{Args, ValueEnum};
+use hil_common::events::{EventKind, EventRecord, Status};
 use hil_common::ipc::IpcOptions;
 use hil_common::log_writer::{EndRecord, end_record_path};
 use hil_common::shutdown::Shutdown;
+use hil_common::supervisor::{ChildId, ChildSpec, Finished, StderrTo, Supervisor};
 use serde::Serialize;
 use serde_json::Value;
 
 use super::flight_args::{LawArg, law_name};
 use super::process_args::{iox2_root, seconds};
 use super::{Failure, input, runtime};
+
+/// A rig flies again when its tracking error is below this (m) ...
+pub const RECOVERED_ERROR_M: f64 = 0.2;
+/// ... while fresh commands are applied, for this long ...
+pub const RECOVERED_FOR: Duration = Duration::from_millis(500);
+/// ... starting within this long after the restart.
+pub const RECOVERY_DEADLINE: Duration = Duration::from_secs(15);
+/// How long the survivor has to notice a death.
+const DETECTION_DEADLINE: Duration = Duration::from_secs(15);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RigArg {
@@ -59,7 +75,7 @@ impl Role {
 #[command(after_help = "Examples:\n  \
     hil soak --duration 600 --kill-every 30            # the 10-minute soak\n  \
     hil soak --duration 40 --kill-every 1 --json       # 40 kills, controller and plant in turn\n  \
-    hil soak --rig bridge --victims bridge --duration 40 --kill-every 2")]
+    hil soak --rig bridge --victims controller,bridge,vehicle --duration 600")]
 pub struct SoakArgs {
     /// How long the soak runs (s).
     #[arg(long, default_value_t = 600.0, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
@@ -86,8 +102,9 @@ pub struct SoakArgs {
     /// Seed of the kill moments.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Where every process's run log and stderr go (default: a temporary folder, removed).
-    #[arg(long, value_name = "DIR")]
+    /// Where every process's run log, events and stderr go (default: a temporary folder,
+    /// removed).
+    #[arg(long, value_name = "DIR", value_parser = super::output_dir)]
     pub out_dir: Option<PathBuf>,
     #[arg(long, default_value = "hilsoak_", value_name = "PREFIX")]
     pub iox2_prefix: String,
@@ -102,8 +119,8 @@ pub struct SoakArgs {
     pub json: bool,
 }
 
-/// What one process instance left: from its report if it ended, else from its stderr.
-#[derive(Debug, Default, Clone, Serialize)]
+/// What a process instance's events say.
+#[derive(Debug, Default, Clone)]
 struct Seen {
     failsafe_entered: u64,
     failsafe_left: u64,
@@ -112,176 +129,43 @@ struct Seen {
     peer_back: u64,
     /// A new session of the peer: it was restarted.
     restarted: u64,
-    /// The last status line: steps, overruns, failsafe entries.
-    status: Option<(u64, u64, Option<u64>)>,
-    lines: u64,
+    rearmed: u64,
+    /// The newest status.
+    status: Option<Status>,
 }
 
 impl Seen {
-    fn read(&mut self, line: &str) {
-        self.lines += 1;
-        if line.contains("FAILSAFE entered") || line.contains("bridge: FAILSAFE") {
-            self.failsafe_entered += 1;
-        } else if line.contains("failsafe left") {
-            self.failsafe_left += 1;
-            if let Some(ms) = number_before(line, " ms") {
-                self.longest_failsafe_ms = self.longest_failsafe_ms.max(ms);
-            }
-        } else if line.contains("it has stalled or died") || line.contains("no vehicle state") {
-            self.peer_lost += 1;
-        } else if line.contains("session (the") {
-            self.restarted += 1;
-        } else if line.contains("is back after")
-            || line.contains("re-armed")
-            || line.contains("vehicle states again")
-        {
-            self.peer_back += 1;
-        } else if let Some(rest) = line.split("status: ").nth(1) {
-            let field = |k: &str| {
-                rest.split_whitespace()
-                    .find_map(|w| w.strip_prefix(k))
-                    .and_then(|v| v.parse::<u64>().ok())
-            };
-            if let (Some(s), Some(o)) = (field("steps="), field("overruns=")) {
-                self.status = Some((s, o, field("failsafe_entries=")));
+    fn of(events: &[EventRecord]) -> Self {
+        let mut s = Seen::default();
+        for e in events {
+            match &e.kind {
+                EventKind::FailsafeEntered { .. } => s.failsafe_entered += 1,
+                EventKind::FailsafeLeft { lasted_ns, .. } => {
+                    s.failsafe_left += 1;
+                    s.longest_failsafe_ms = s.longest_failsafe_ms.max(*lasted_ns as f64 / 1e6);
+                }
+                EventKind::PeerLost { .. } => s.peer_lost += 1,
+                EventKind::PeerBack { .. } => s.peer_back += 1,
+                EventKind::PeerRestarted { .. } => s.restarted += 1,
+                EventKind::Rearmed { .. } => s.rearmed += 1,
+                EventKind::Status(st) => s.status = Some(*st),
+                _ => {}
             }
         }
+        s
     }
 }
 
-/// The number just before `unit` in `line` (`... after 12.3 ms` → 12.3).
-fn number_before(line: &str, unit: &str) -> Option<f64> {
-    let head = &line[..line.rfind(unit)?];
-    head.rsplit(' ').next()?.parse().ok()
-}
-
-/// One running (or finished) process of the rig.
+/// One process instance of the rig.
 struct Member {
     role: Role,
-    child: Child,
-    stdout: Option<JoinHandle<String>>,
-    stderr: Option<JoinHandle<()>>,
-    seen: Arc<Mutex<Seen>>,
+    id: ChildId,
     started: Instant,
     log: Option<PathBuf>,
     rss_warm_kib: Option<u64>,
     rss_last_kib: Option<u64>,
     hwm_kib: Option<u64>,
     killed: bool,
-}
-
-impl Member {
-    fn spawn(
-        role: Role,
-        args: &[String],
-        err_path: &Path,
-        log: Option<PathBuf>,
-    ) -> anyhow::Result<Self> {
-        let exe = super::exe::hil_exe().context("cannot find the hil binary")?;
-        let mut child = Command::new(exe)
-            .arg(role.name())
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .with_context(|| format!("cannot start `hil {}`", role.name()))?;
-        let mut out = child.stdout.take().ok_or_else(|| anyhow!("no stdout"))?;
-        let err = child.stderr.take().ok_or_else(|| anyhow!("no stderr"))?;
-        let stdout = std::thread::spawn(move || {
-            let mut s = String::new();
-            let _ = out.read_to_string(&mut s);
-            s
-        });
-        let seen = Arc::new(Mutex::new(Seen::default()));
-        let s = Arc::clone(&seen);
-        let mut file = std::fs::File::create(err_path)
-            .with_context(|| format!("cannot create {}", err_path.display()))?;
-        let stderr = std::thread::spawn(move || {
-            use std::io::Write;
-            for line in BufReader::new(err).lines().map_while(Result::ok) {
-                let _ = writeln!(file, "{line}");
-                if let Ok(mut s) = s.lock() {
-                    s.read(&line);
-                }
-            }
-        });
-        Ok(Self {
-            role,
-            child,
-            stdout: Some(stdout),
-            stderr: Some(stderr),
-            seen,
-            started: Instant::now(),
-            log,
-            rss_warm_kib: None,
-            rss_last_kib: None,
-            hwm_kib: None,
-            killed: false,
-        })
-    }
-
-    fn seen(&self) -> Seen {
-        self.seen.lock().map(|s| s.clone()).unwrap_or_default()
-    }
-
-    fn alive(&mut self) -> bool {
-        matches!(self.child.try_wait(), Ok(None))
-    }
-
-    /// Memory of the process now (VmRSS, VmHWM from /proc).
-    fn sample_memory(&mut self) {
-        let Ok(text) = std::fs::read_to_string(format!("/proc/{}/status", self.child.id())) else {
-            return;
-        };
-        let kib = |key: &str| {
-            text.lines()
-                .find_map(|l| l.strip_prefix(key))
-                .and_then(|v| v.split_whitespace().next()?.parse::<u64>().ok())
-        };
-        if let Some(rss) = kib("VmRSS:") {
-            // The first sample after start-up (mlockall, rings, iceoryx2 segments) is the base.
-            if self.rss_warm_kib.is_none() && self.started.elapsed() > Duration::from_secs(3) {
-                self.rss_warm_kib = Some(rss);
-            }
-            self.rss_last_kib = Some(rss);
-        }
-        if let Some(h) = kib("VmHWM:") {
-            self.hwm_kib = Some(h);
-        }
-    }
-
-    fn kill9(&mut self) {
-        // Safety: kill(2) on our own child's pid.
-        unsafe {
-            libc::kill(self.child.id() as i32, libc::SIGKILL);
-        }
-        let _ = self.child.wait();
-        self.killed = true;
-    }
-
-    /// SIGINT, then its report (None if it gave none within `grace`).
-    fn stop(&mut self, grace: Duration) -> Option<Value> {
-        unsafe {
-            libc::kill(self.child.id() as i32, libc::SIGINT);
-        }
-        let deadline = Instant::now() + grace;
-        while self.alive() && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        if self.alive() {
-            self.kill9();
-        }
-        self.report()
-    }
-
-    fn report(&mut self) -> Option<Value> {
-        if let Some(h) = self.stderr.take() {
-            let _ = h.join();
-        }
-        let text = self.stdout.take().and_then(|h| h.join().ok())?;
-        serde_json::from_str(&text).ok()
-    }
 }
 
 /// One kill and what followed.
@@ -292,7 +176,13 @@ struct Kill {
     detected: bool,
     detect_ms: Option<f64>,
     recovered: bool,
+    /// From the restart to the first moment of the flight that counts as recovered.
     recover_ms: Option<f64>,
+    /// Why the kill did not count as recovered.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    why_not: Option<String>,
+    /// Whether the whole rig had to be started again after it.
+    rig_restarted: bool,
     /// iceoryx2 files of the domain once the restarted process was back.
     iceoryx2_files: usize,
 }
@@ -304,7 +194,7 @@ struct RoleFigures {
     killed: u64,
     steps: u64,
     overruns: u64,
-    /// Steps and overruns of killed instances, from their last status line (≤ 1 s old).
+    /// Steps and overruns of killed instances, from their last status (≤ 100 ms old).
     steps_from_status: u64,
     failsafe_entries: u64,
     longest_failsafe_ms: f64,
@@ -325,6 +215,9 @@ struct SoakReport {
     kills_tried: usize,
     kills_detected: usize,
     kills_recovered: usize,
+    /// The criterion of `recovered`.
+    recovered_when: String,
+    rig_restarts: usize,
     kills: Vec<Kill>,
     roles: BTreeMap<&'static str, RoleFigures>,
     iceoryx2_files_before: usize,
@@ -377,83 +270,153 @@ impl Moments {
     }
 }
 
+/// Memory of a process now (VmRSS, VmHWM from /proc), KiB.
+fn memory(pid: u32) -> (Option<u64>, Option<u64>) {
+    let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
+        return (None, None);
+    };
+    let kib = |key: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|v| v.split_whitespace().next()?.parse::<u64>().ok())
+    };
+    (kib("VmRSS:"), kib("VmHWM:"))
+}
+
 struct Rig<'a> {
     args: &'a SoakArgs,
     dir: PathBuf,
+    sup: Supervisor,
     members: BTreeMap<Role, Member>,
-    done: Vec<Member>,
+    done: Vec<(Member, Finished)>,
     counter: u64,
 }
 
 impl Rig<'_> {
-    fn common(&self) -> Vec<String> {
-        let a = self.args;
-        let mut v: Vec<String> = [
-            "--law",
-            law_name(a.law),
-            "--sync",
-            "free",
-            "--run-id",
-            "soak",
-            "--iox2-prefix",
-            &a.iox2_prefix,
-            "--json",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        // Longer than the soak: it is the soak that ends the flight, with SIGINT.
-        v.extend(["--duration".into(), format!("{}", a.duration + 3600.0)]);
-        if let Some(root) = &a.iox2_root {
-            v.extend(["--iox2-root".into(), root.clone()]);
+    fn roles(&self) -> &'static [Role] {
+        match self.args.rig {
+            RigArg::Plant => &[Role::Plant, Role::Controller],
+            RigArg::Bridge => &[Role::Vehicle, Role::Bridge, Role::Controller],
         }
-        v
     }
 
-    fn start(&mut self, role: Role) -> anyhow::Result<()> {
-        self.counter += 1;
-        let n = self.counter;
-        let mut args = self.common();
-        let (vport, bport) = (self.args.port, self.args.port.wrapping_add(1));
+    /// The process that integrates the body: whose flight says whether the rig flies.
+    fn integrator(&self) -> Role {
+        match self.args.rig {
+            RigArg::Plant => Role::Plant,
+            RigArg::Bridge => Role::Vehicle,
+        }
+    }
+
+    fn args_of(&self, role: Role, n: u64) -> (Vec<String>, Option<PathBuf>) {
+        let a = self.args;
+        let mut v: Vec<String> = vec![
+            role.name().into(),
+            "--law".into(),
+            law_name(a.law).into(),
+            "--sync".into(),
+            "free".into(),
+            "--json".into(),
+            // Longer than the soak: it is the soak that ends the flight, with SIGINT.
+            "--duration".into(),
+            format!("{}", a.duration + 3600.0),
+        ];
+        if role != Role::Vehicle {
+            // The vehicle speaks no iceoryx2: only its peers meet in the domain.
+            v.extend([
+                "--run-id".into(),
+                "soak".into(),
+                "--iox2-prefix".into(),
+                a.iox2_prefix.clone(),
+            ]);
+            if let Some(root) = &a.iox2_root {
+                v.extend(["--iox2-root".into(), root.clone()]);
+            }
+        }
+        let (vport, bport) = (a.port, a.port.wrapping_add(1));
         let log = match role {
             Role::Plant | Role::Vehicle => Some(self.dir.join(format!("{}-{n}.csv", role.name()))),
             _ => None,
         };
         if let Some(l) = &log {
-            args.extend(["--out".into(), l.display().to_string()]);
-            args.extend(["--decimate".into(), "10".into()]);
+            v.extend(["--out".into(), l.display().to_string()]);
+            v.extend(["--decimate".into(), "10".into()]);
         }
         match role {
-            Role::Vehicle => {
-                args.extend(["--link".into(), format!("udp-listen://127.0.0.1:{vport}")])
-            }
-            // A command timeout above a shared machine's scheduling hiccups (the free default,
-            // 3 periods, flaps there), so that the failsafes counted are the kills'.
-            Role::Bridge => args.extend([
+            Role::Vehicle => v.extend(["--link".into(), format!("udp-listen://127.0.0.1:{vport}")]),
+            Role::Bridge => v.extend([
                 "--link".into(),
                 format!("udp://127.0.0.1:{vport}"),
                 "--bind".into(),
                 format!("127.0.0.1:{bport}"),
-                "--cmd-timeout".into(),
-                "50ms".into(),
             ]),
             _ => {}
         }
+        (v, log)
+    }
+
+    fn start(&mut self, role: Role) -> anyhow::Result<()> {
+        self.counter += 1;
+        let n = self.counter;
+        let (args, log) = self.args_of(role, n);
+        let exe = super::exe::hil_exe().context("cannot find the hil binary")?;
         let err = self.dir.join(format!("{}-{n}.stderr", role.name()));
-        let m = Member::spawn(role, &args, &err, log)?;
+        let id = self
+            .sup
+            .spawn(ChildSpec::new(role.name(), exe, args).stderr(StderrTo::File(err)))?;
+        let m = Member {
+            role,
+            id,
+            started: Instant::now(),
+            log,
+            rss_warm_kib: None,
+            rss_last_kib: None,
+            hwm_kib: None,
+            killed: false,
+        };
         if let Some(old) = self.members.insert(role, m) {
-            self.done.push(old);
+            self.retire(old);
         }
         Ok(())
     }
 
-    /// Waits up to `limit` for `pred` on what `role` has logged.
+    /// Keeps what an instance that ended left, and writes the end record a killed one could not.
+    fn retire(&mut self, m: Member) {
+        let f = self.sup.finish(m.id);
+        if m.killed
+            && let Some(log) = &m.log
+            && !end_record_path(log).exists()
+            && let Ok(r) = EndRecord::of_killed(log, f.pid, libc::SIGKILL)
+        {
+            let _ = r.write(log);
+        }
+        // The instance's events beside its log, for whoever reads the soak's folder.
+        let events: String = f
+            .events
+            .iter()
+            .filter_map(|e| serde_json::to_string(e).ok())
+            .map(|l| l + "\n")
+            .collect();
+        let n = self.done.len() + self.members.len();
+        let _ = std::fs::write(
+            self.dir.join(format!("{}-{}-{n}.events.jsonl", m.role.name(), f.pid)),
+            events,
+        );
+        self.done.push((m, f));
+    }
+
+    fn seen(&self, role: Role) -> Seen {
+        self.members
+            .get(&role)
+            .map(|m| self.sup.with_events(m.id, Seen::of))
+            .unwrap_or_default()
+    }
+
+    /// Waits up to `limit` for `pred` on what `role` reported; the time it took (ms).
     fn wait_seen(&self, role: Role, limit: Duration, pred: impl Fn(&Seen) -> bool) -> Option<f64> {
         let t0 = Instant::now();
         while t0.elapsed() < limit {
-            if let Some(m) = self.members.get(&role)
-                && pred(&m.seen())
-            {
+            if pred(&self.seen(role)) {
                 return Some(t0.elapsed().as_secs_f64() * 1e3);
             }
             std::thread::sleep(Duration::from_millis(5));
@@ -461,38 +424,141 @@ impl Rig<'_> {
         None
     }
 
+    /// Waits until the rig flies, judged by the integrator's status records after `since`: for
+    /// [`RECOVERED_FOR`], fresh commands applied and the tracking error within
+    /// [`RECOVERED_ERROR_M`]. Ok(ms from `since` to the start of that stretch), or why not.
+    fn wait_flying(&mut self, since: Instant, limit: Duration) -> Result<f64, String> {
+        let who = self.integrator();
+        let since_ns = hil_common::clock::monotonic_ns()
+            .saturating_sub(since.elapsed().as_nanos() as u64);
+        let mut why = "no status from the integrator yet".to_owned();
+        while since.elapsed() < limit {
+            for r in self.roles() {
+                if let Some(m) = self.members.get(r)
+                    && !self.sup.alive(m.id)
+                {
+                    return Err(self.sup.failure(m.id));
+                }
+            }
+            let Some(m) = self.members.get(&who) else {
+                return Err(format!("no {} is running", who.name()));
+            };
+            let statuses: Vec<(u64, Status)> = self.sup.with_events(m.id, |ev| {
+                ev.iter()
+                    .filter(|e| e.t_ns >= since_ns)
+                    .filter_map(|e| match &e.kind {
+                        EventKind::Status(s) => Some((e.t_ns, *s)),
+                        _ => None,
+                    })
+                    .collect()
+            });
+            match flying_since(&statuses) {
+                Ok(start_ns) => return Ok(start_ns.saturating_sub(since_ns) as f64 / 1e6),
+                Err(w) => why = w,
+            }
+            std::thread::sleep(Duration::from_millis(20));
+            self.sample_memory();
+        }
+        Err(format!(
+            "not flying {} s after the restart: {why}",
+            limit.as_secs()
+        ))
+    }
+
     fn sample_memory(&mut self) {
         for m in self.members.values_mut() {
-            m.sample_memory();
+            let (rss, hwm) = memory(self.sup.pid(m.id));
+            if let Some(rss) = rss {
+                // The first sample after start-up (mlockall, rings, segments) is the base.
+                if m.rss_warm_kib.is_none() && m.started.elapsed() > Duration::from_secs(3) {
+                    m.rss_warm_kib = Some(rss);
+                }
+                m.rss_last_kib = Some(rss);
+            }
+            if hwm.is_some() {
+                m.hwm_kib = hwm;
+            }
         }
+    }
+
+    fn kill9(&mut self, role: Role) {
+        self.sample_memory();
+        if let Some(m) = self.members.get_mut(&role) {
+            self.sup.kill9(m.id);
+            m.killed = true;
+        }
+    }
+
+    /// Ends every member: SIGINT to the controller first, so that the integrator's last rows
+    /// are of a live loop.
+    fn stop_all(&mut self) {
+        for r in [Role::Controller, Role::Bridge, Role::Plant, Role::Vehicle] {
+            if let Some(m) = self.members.remove(&r) {
+                self.sup.interrupt(m.id, Duration::from_secs(10));
+                self.retire(m);
+            }
+        }
+    }
+
+    /// Starts every member, the integrator first.
+    fn start_all(&mut self) -> anyhow::Result<()> {
+        for r in self.roles() {
+            self.start(*r)?;
+        }
+        Ok(())
     }
 }
 
-/// A count in what a process logged.
-type Count = fn(&Seen) -> u64;
+/// The first moment from which the statuses show the body flying for [`RECOVERED_FOR`]: fresh
+/// commands applied (their count grows), not in failsafe, and the tracking error within
+/// [`RECOVERED_ERROR_M`]. Or what is missing.
+fn flying_since(statuses: &[(u64, Status)]) -> Result<u64, String> {
+    let need = RECOVERED_FOR.as_nanos() as u64;
+    let mut start: Option<(u64, u64)> = None;
+    let mut why = "no status since the restart".to_owned();
+    for (t, s) in statuses {
+        let error = s.position_error_m.unwrap_or(f64::INFINITY);
+        let ok = !s.failsafe && error <= RECOVERED_ERROR_M;
+        if !ok {
+            why = if s.failsafe {
+                "no fresh commands (failsafe, or disarmed)".into()
+            } else {
+                format!(
+                    "tracking error {error:.3} m above {RECOVERED_ERROR_M} m (z = {:.2} m)",
+                    s.z_m.unwrap_or(f64::NAN)
+                )
+            };
+            start = None;
+            continue;
+        }
+        match start {
+            None => start = Some((*t, s.commands_applied)),
+            Some((t0, c0)) => {
+                if s.commands_applied <= c0 {
+                    why = "no fresh command applied to the body".into();
+                    start = None;
+                } else if t - t0 >= need {
+                    return Ok(t0);
+                }
+            }
+        }
+    }
+    if start.is_some() {
+        why = "flying, not yet for long enough".into();
+    }
+    Err(why)
+}
 
-/// Whether a process's log says it is in its failsafe right now.
-type State = fn(&Seen) -> bool;
-
-/// Who notices a victim's death; the counts of its log that say it noticed and recovered; and
-/// whether it says it is still in the failsafe a death puts it in (a stall of the loaded
-/// machine may have put it there just before the kill, and then there is no new entry).
-fn watcher(rig: RigArg, victim: Role) -> (Role, Count, Count, State) {
-    let in_failsafe: State = |s| s.failsafe_entered > s.failsafe_left;
-    let never: State = |_| false;
-    let lost: Count = |s| s.peer_lost;
-    let back: Count = |s| s.peer_back;
-    let fs_in: Count = |s| s.failsafe_entered;
-    let restarted: Count = |s| s.restarted;
+/// Who notices a victim's death, and the count of its events that says so.
+fn watcher(rig: RigArg, victim: Role) -> (Role, fn(&Seen) -> u64) {
     match (rig, victim) {
-        // The plant's watchdog: failsafe in; then a new controller session commands it.
-        (RigArg::Plant, Role::Controller) => (Role::Plant, fs_in, restarted, in_failsafe),
-        // The bridge's: motors off, re-armed.
-        (RigArg::Bridge, Role::Controller) => (Role::Bridge, fs_in, back, never),
-        // The controller's: the plant (or the bridge in its place) silent, then a new one.
-        (_, Role::Plant) | (_, Role::Bridge) => (Role::Controller, lost, restarted, never),
-        // The bridge's: no vehicle state, then states again.
-        (_, Role::Vehicle) => (Role::Bridge, lost, back, never),
+        // The plant's watchdog, or the bridge's: failsafe.
+        (RigArg::Plant, Role::Controller) => (Role::Plant, |s| s.failsafe_entered),
+        (RigArg::Bridge, Role::Controller) => (Role::Bridge, |s| s.failsafe_entered),
+        // The controller's: the plant (or the bridge in its place) is lost.
+        (_, Role::Plant) | (_, Role::Bridge) => (Role::Controller, |s| s.peer_lost),
+        // The bridge's: the vehicle is lost.
+        (_, Role::Vehicle) => (Role::Bridge, |s| s.peer_lost),
     }
 }
 
@@ -536,21 +602,17 @@ pub fn run(args: SoakArgs) -> Result<(), Failure> {
     let mut rig = Rig {
         args: &args,
         dir: dir.clone(),
+        sup: Supervisor::new(),
         members: BTreeMap::new(),
         done: Vec::new(),
         counter: 0,
     };
-    for r in roles {
-        rig.start(*r).map_err(runtime)?;
-    }
+    rig.start_all().map_err(runtime)?;
     let settle = Duration::from_secs(20);
-    let armed = match args.rig {
-        RigArg::Plant => rig.wait_seen(Role::Plant, settle, |s| s.status.is_some()),
-        RigArg::Bridge => rig.wait_seen(Role::Controller, settle, |s| s.status.is_some()),
-    };
-    if armed.is_none() {
+    if let Err(why) = rig.wait_flying(Instant::now(), settle) {
+        rig.stop_all();
         return Err(runtime(anyhow!(
-            "the rig did not start flying within {settle:?} (logs in {})",
+            "the rig did not start flying within {settle:?}: {why} (logs in {})",
             dir.display()
         )));
     }
@@ -560,7 +622,7 @@ pub fn run(args: SoakArgs) -> Result<(), Failure> {
     let files_running = domain_files(&ipc);
     let mut files_max = files_running;
     let mut period = 0u64;
-    let limit = Duration::from_secs(15);
+    let mut rig_restarts = 0;
     let more = |kills: &Vec<Kill>| match args.kills {
         Some(n) => (kills.len() as u64) < n,
         None => start.elapsed().as_secs_f64() < args.duration,
@@ -578,37 +640,64 @@ pub fn run(args: SoakArgs) -> Result<(), Failure> {
         }
         let victim = args.victims[period as usize % args.victims.len()];
         period += 1;
-        let (who, lost, back, still) = watcher(args.rig, victim);
-        let w = rig.members.get(&who).map(Member::seen).unwrap_or_default();
-        let (lost0, back0) = (lost(&w), back(&w));
-        if let Some(m) = rig.members.get_mut(&victim) {
-            m.sample_memory();
-            m.kill9();
-        }
-        let detect_ms = rig.wait_seen(who, limit, |s| lost(s) > lost0 || still(s));
+        let (who, noticed) = watcher(args.rig, victim);
+        let before = noticed(&rig.seen(who));
+        // Already in its failsafe (a stall of a loaded machine just before the kill): the death
+        // is noticed by the failsafe it is in.
+        let already = rig.seen(who).status.is_some_and(|s| s.failsafe);
+        rig.kill9(victim);
+        let detect_ms = if already {
+            Some(0.0)
+        } else {
+            rig.wait_seen(who, DETECTION_DEADLINE, |s| noticed(s) > before)
+        };
         std::thread::sleep(Duration::from_millis(200));
         rig.start(victim).map_err(runtime)?;
-        let recover_ms = rig.wait_seen(who, limit, |s| back(s) > back0);
+        let restarted = Instant::now();
+        let flown = rig.wait_flying(restarted, RECOVERY_DEADLINE);
         let files = domain_files(&ipc);
         files_max = files_max.max(files);
-        kills.push(Kill {
+        let mut kill = Kill {
             victim,
             at_s: at,
             detected: detect_ms.is_some(),
             detect_ms,
-            recovered: recover_ms.is_some(),
-            recover_ms,
+            recovered: flown.is_ok(),
+            recover_ms: flown.as_ref().ok().copied(),
+            why_not: flown.as_ref().err().cloned(),
+            rig_restarted: false,
             iceoryx2_files: files,
-        });
+        };
+        if flown.is_err() {
+            // Start again from nothing, so that the next kill is of a flying rig.
+            rig.stop_all();
+            rig_restarts += 1;
+            kill.rig_restarted = true;
+            rig.start_all().map_err(runtime)?;
+            if let Err(why) = rig.wait_flying(Instant::now(), settle) {
+                kills.push(kill);
+                rig.stop_all();
+                return Err(runtime(anyhow!(
+                    "the rig started again does not fly: {why} (logs in {})",
+                    dir.display()
+                )));
+            }
+        }
         if !args.json {
             eprintln!(
-                "soak: {:>6.1} s: killed the {}: detected {}, recovered {}",
+                "soak: {:>6.1} s: killed the {}: detected {}, {}",
                 at,
                 victim.name(),
-                detect_ms.map_or("NO".into(), |t| format!("after {t:.0} ms")),
-                recover_ms.map_or("NO".into(), |t| format!("{t:.0} ms after the restart"))
+                kill.detect_ms
+                    .map_or("NO".into(), |t| format!("after {t:.0} ms")),
+                match (&kill.recover_ms, &kill.why_not) {
+                    (Some(t), _) => format!("flying again {t:.0} ms after the restart"),
+                    (None, Some(why)) => format!("NOT recovered ({why}); the rig was restarted"),
+                    (None, None) => "NOT recovered".into(),
+                }
             );
         }
+        kills.push(kill);
     }
     while args.kills.is_none()
         && start.elapsed().as_secs_f64() < args.duration
@@ -618,66 +707,40 @@ pub fn run(args: SoakArgs) -> Result<(), Failure> {
         rig.sample_memory();
     }
     rig.sample_memory();
+    rig.stop_all();
 
-    // The end: SIGINT to the controller first, so the plant's last rows are of a live loop.
     let mut roles_fig: BTreeMap<&'static str, RoleFigures> = BTreeMap::new();
-    let mut finals: Vec<(Member, Option<Value>)> = Vec::new();
-    let order = [Role::Controller, Role::Bridge, Role::Plant, Role::Vehicle];
-    for r in order {
-        if let Some(mut m) = rig.members.remove(&r) {
-            let v = m.stop(Duration::from_secs(10));
-            finals.push((m, v));
-        }
-    }
-    for mut m in std::mem::take(&mut rig.done) {
-        let v = m.report();
-        finals.push((m, v));
-    }
-    for (m, report) in &finals {
-        let f = roles_fig.entry(m.role.name()).or_default();
-        let seen = m.seen();
-        f.instances += 1;
-        f.failsafe_entries += seen.failsafe_entered;
-        f.longest_failsafe_ms = f.longest_failsafe_ms.max(seen.longest_failsafe_ms);
-        f.peer_lost += seen.peer_lost;
-        f.peer_back += seen.peer_back;
-        f.peak_rss_kib = f.peak_rss_kib.max(m.hwm_kib.unwrap_or(0));
+    for (m, f) in &rig.done {
+        let fig = roles_fig.entry(m.role.name()).or_default();
+        let seen = Seen::of(&f.events);
+        fig.instances += 1;
+        fig.failsafe_entries += seen.failsafe_entered;
+        fig.longest_failsafe_ms = fig.longest_failsafe_ms.max(seen.longest_failsafe_ms);
+        fig.peer_lost += seen.peer_lost;
+        fig.peer_back += seen.peer_back;
+        fig.peak_rss_kib = fig.peak_rss_kib.max(m.hwm_kib.unwrap_or(0));
         if let (Some(a), Some(b)) = (m.rss_warm_kib, m.rss_last_kib) {
-            f.max_rss_growth_kib = f.max_rss_growth_kib.max(b as i64 - a as i64);
+            fig.max_rss_growth_kib = fig.max_rss_growth_kib.max(b as i64 - a as i64);
         }
-        let p = report
+        let report: Option<Value> = serde_json::from_slice(&f.stdout).ok();
+        let (steps, overruns) = report
             .as_ref()
-            .and_then(|v| v.get("processes"))
-            .and_then(|p| p.get(m.role.name()));
-        match (m.killed, p) {
-            (false, Some(p)) => {
-                let steps = p["steps"].as_u64().unwrap_or(0);
-                f.steps += steps;
-                f.overruns += p["overruns"].as_u64().unwrap_or(0);
-                if let Some(log) = &m.log {
-                    let rows = EndRecord::of_killed(log, 0, 0).map(|r| r.rows).unwrap_or(0);
-                    // Every 10th step is logged, the first (step 0) included.
-                    let expected = steps / 10 + 1;
-                    *f.log_rows_missing_after_sigint.get_or_insert(0) +=
-                        expected.saturating_sub(rows);
-                }
-            }
-            _ => {
-                if m.killed {
-                    f.killed += 1;
-                    if let Some(log) = &m.log
-                        && !end_record_path(log).exists()
-                        && let Ok(r) = EndRecord::of_killed(log, m.child.id(), libc::SIGKILL)
-                    {
-                        let _ = r.write(log);
-                    }
-                }
-                if let Some((s, o, _)) = seen.status {
-                    f.steps += s;
-                    f.overruns += o;
-                    f.steps_from_status += s;
-                }
-            }
+            .and_then(|v| steps_of(m.role, v))
+            .filter(|_| !m.killed)
+            .unwrap_or_else(|| {
+                let s = seen.status.unwrap_or_default();
+                fig.steps_from_status += s.steps;
+                (s.steps, s.overruns)
+            });
+        fig.steps += steps;
+        fig.overruns += overruns;
+        if m.killed {
+            fig.killed += 1;
+        } else if let Some(log) = &m.log {
+            let rows = EndRecord::of_killed(log, 0, 0).map(|r| r.rows).unwrap_or(0);
+            // Every 10th step is logged, the first (step 0) included.
+            let expected = steps / 10 + 1;
+            *fig.log_rows_missing_after_sigint.get_or_insert(0) += expected.saturating_sub(rows);
         }
     }
     let report = SoakReport {
@@ -689,6 +752,13 @@ pub fn run(args: SoakArgs) -> Result<(), Failure> {
         kills_tried: kills.len(),
         kills_detected: kills.iter().filter(|k| k.detected).count(),
         kills_recovered: kills.iter().filter(|k| k.recovered).count(),
+        recovered_when: format!(
+            "the body flies again within {} s of the restart: fresh commands applied and the \
+             tracking error within {RECOVERED_ERROR_M} m for {} ms",
+            RECOVERY_DEADLINE.as_secs(),
+            RECOVERED_FOR.as_millis()
+        ),
+        rig_restarts,
         kills,
         roles: roles_fig,
         iceoryx2_files_before: files_before,
@@ -697,18 +767,26 @@ pub fn run(args: SoakArgs) -> Result<(), Failure> {
         iceoryx2_files_after: domain_files(&ipc),
         out_dir: args.out_dir.as_ref().map(|d| d.display().to_string()),
     };
+    drop(rig);
     if let Some(t) = &temp {
         let _ = std::fs::remove_dir_all(t);
     }
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).map_err(runtime)?
-        );
+        println!("{}", serde_json::to_string_pretty(&report).map_err(runtime)?);
     } else {
         print!("{}", table(&report));
     }
     Ok(())
+}
+
+/// Steps and overruns from a process's final report.
+fn steps_of(role: Role, v: &Value) -> Option<(u64, u64)> {
+    let p = match role {
+        Role::Plant | Role::Controller => v.get("processes")?.get(role.name())?,
+        Role::Bridge => return Some((v.get("states")?.as_u64()?, 0)),
+        Role::Vehicle => v,
+    };
+    Some((p.get("steps")?.as_u64()?, p.get("overruns")?.as_u64()?))
 }
 
 fn table(r: &SoakReport) -> String {
@@ -716,16 +794,19 @@ fn table(r: &SoakReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "hil soak: {:.1} s, {} rig; kills: {} tried, {} detected, {} recovered; iceoryx2 files: {} before, {} at most, {} after",
+        "hil soak: {:.1} s, {} rig; kills: {} tried, {} detected, {} recovered ({} rig restarts); \
+         iceoryx2 files: {} before, {} at most, {} after",
         r.duration_s,
         r.rig,
         r.kills_tried,
         r.kills_detected,
         r.kills_recovered,
+        r.rig_restarts,
         r.iceoryx2_files_before,
         r.iceoryx2_files_max_during,
         r.iceoryx2_files_after
     );
+    let _ = writeln!(s, "recovered: {}", r.recovered_when);
     let _ = writeln!(
         s,
         "{:<11} {:>9} {:>6} {:>11} {:>9} {:>9} {:>12} {:>9} {:>12} {:>11}",
@@ -757,4 +838,36 @@ fn table(r: &SoakReport) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn st(commands: u64, error: f64, failsafe: bool) -> Status {
+        Status {
+            commands_applied: commands,
+            position_error_m: Some(error),
+            failsafe,
+            ..Status::default()
+        }
+    }
+
+    #[test]
+    fn a_rig_flies_again_only_with_fresh_commands_and_a_small_error_for_long_enough() {
+        let ms = 1_000_000;
+        // Falling (no command applied): never.
+        let falling: Vec<_> = (0..20).map(|k| (k * 100 * ms, st(5, 0.1, false))).collect();
+        assert!(flying_since(&falling).unwrap_err().contains("no fresh command"));
+        // Far from the reference: never.
+        let far: Vec<_> = (0..20).map(|k| (k * 100 * ms, st(k, 3.0, false))).collect();
+        assert!(flying_since(&far).unwrap_err().contains("tracking error"));
+        // Failsafe at first, then flying from 300 ms on.
+        let back: Vec<_> = (0..20)
+            .map(|k| (k * 100 * ms, st(k * 100, 0.05, k < 3)))
+            .collect();
+        assert_eq!(flying_since(&back), Ok(300 * ms));
+        // Flying, but not yet for long enough.
+        assert!(flying_since(&back[..6]).is_err());
+    }
 }
