@@ -176,13 +176,13 @@ fn python_peer(script: &str, args: &[&str]) -> Child {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/peers")
         .join(script);
-    Command::new("python3")
+    python_with(&[])
         .arg(path)
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("python3 runs the peer")
+        .expect("the tests' Python runs the peer")
 }
 
 #[test]
@@ -311,19 +311,16 @@ fn a_paused_vehicle_makes_the_state_invalid_and_the_motors_off_and_a_resumed_one
         "--cmd-timeout",
         "50ms",
     ]);
-    kids.0.push(d.spawn("bridge", &bargs));
-    let bridge_err = watch(&mut kids.0[1]);
+    let (bridge, bridge_events) = d.spawn_with_events("bridge", &bargs);
+    kids.0.push(bridge);
     kids.0.push(d.spawn("controller", &flight));
-    assert!(wait_for_text(
-        &bridge_err,
-        "over udp",
-        Duration::from_secs(20)
-    ));
+    assert!(bridge_events.wait_for("armed", Duration::from_secs(20)));
     std::thread::sleep(Duration::from_secs(2));
     signal(&kids.0[0], libc::SIGSTOP);
     assert!(
-        wait_for_text(&bridge_err, "no vehicle state", Duration::from_secs(10)),
-        "the bridge did not notice the pause"
+        bridge_events.wait_for("peer_lost", Duration::from_secs(10)),
+        "the bridge did not notice the pause: {}",
+        bridge_events.dump()
     );
     signal(&kids.0[0], libc::SIGCONT);
     let v = json_of(&kids.take(0).wait_with_output().unwrap(), "hil vehicle");
@@ -431,4 +428,57 @@ fn motors_went_off_in_flight_and_came_back(rows: &[RunRow]) {
         turning(rows.last().unwrap()),
         "the flight did not end with the rotors turning"
     );
+}
+
+#[test]
+fn a_bridge_waiting_for_its_controller_reads_its_wire_and_counts_what_came() {
+    use hil_bridge::mavlink_codec::{MavlinkVehicle, VehicleConfig};
+    let d = Domain::new();
+    let port = free_port();
+    let link = format!("udp-listen://127.0.0.1:{port}");
+    // No controller comes: the bridge gives up after its peer timeout, with its report.
+    let bridge = d.spawn(
+        "bridge",
+        &["--link", &link, "--peer-timeout", "3", "--json"],
+    );
+    // The bridge listens once the port is taken.
+    while UdpSocket::bind(format!("127.0.0.1:{port}")).is_ok() {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let to = format!("127.0.0.1:{port}");
+    let garbage = 20_000u64;
+    for k in 0..garbage {
+        sock.send_to(b"garbage", &to).unwrap();
+        if k % 200 == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    let mut vehicle = MavlinkVehicle::new(VehicleConfig::default());
+    let states = 5u64;
+    for k in 0..states {
+        let mut out = Vec::new();
+        vehicle.encode_state(k * 1000, &[0.0; 12], &mut out);
+        sock.send_to(&out, &to).unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // What the kernel could not queue for the bridge, read while its socket is still there.
+    std::thread::sleep(Duration::from_millis(500));
+    let lost = kernel_drops(port).expect("the bridge's socket");
+    let v = json_of(&bridge.wait_with_output().unwrap(), "hil bridge");
+    assert_eq!(v["ended"], "no-controller", "{v}");
+    // Every datagram that reached the bridge while it waited was read there and counted (7
+    // bytes of garbage skipped each, or a state); none was left to be decoded late.
+    let skipped = v["drops"]["bytes_skipped"].as_u64().unwrap();
+    assert_eq!(skipped % 7, 0, "{v}");
+    let before = v["states_before_controller"].as_u64().unwrap();
+    // The newest state is kept for a controller that never came; the others were dropped.
+    let kept = u64::from(before > 0 || lost < garbage + states);
+    assert_eq!(
+        skipped / 7 + before + kept,
+        garbage + states - lost,
+        "lost {lost}: {v}"
+    );
+    assert!(skipped / 7 > garbage / 2, "lost {lost}: {v}");
+    assert_eq!(v["states"], 0, "{v}");
 }

@@ -114,14 +114,31 @@ struct Proc {
     name: &'static str,
     child: Child,
     err: Arc<Mutex<String>>,
+    events: Events,
 }
 
 impl Proc {
     fn spawn(d: &Domain, name: &'static str, args: &[&str]) -> Self {
-        let mut child = d.spawn(name, args);
+        let (mut child, events) = d.spawn_with_events(name, args);
         favour(child.id());
         let err = watch(&mut child);
-        Self { name, child, err }
+        Self {
+            name,
+            child,
+            err,
+            events,
+        }
+    }
+
+    /// Waits for an event named `event`.
+    fn wait_for_event(&self, event: &str) {
+        assert!(
+            self.events.wait_for(event, LIMIT),
+            "{}: no `{event}` event:\n{}\n{}",
+            self.name,
+            self.events.dump(),
+            self.stderr()
+        );
     }
 
     fn pid(&self) -> u32 {
@@ -281,17 +298,6 @@ impl Memory {
     }
 }
 
-/// The kernel's drop count of the UDP socket bound to 127.0.0.1:`port` (/proc/net/udp, last
-/// column): datagrams that arrived while its receive queue was full. `None` if no such socket.
-fn kernel_drops(port: u16) -> Option<u64> {
-    let table = std::fs::read_to_string("/proc/net/udp").unwrap();
-    let local = format!("0100007F:{port:04X}");
-    table.lines().skip(1).find_map(|l| {
-        let cols: Vec<&str> = l.split_whitespace().collect();
-        (cols.get(1) == Some(&local.as_str())).then(|| cols.last().unwrap().parse().unwrap())
-    })
-}
-
 /// The kernel's count of UDP datagrams that found no socket (/proc/net/snmp, Udp: NoPorts).
 fn udp_no_ports() -> u64 {
     let snmp = std::fs::read_to_string("/proc/net/snmp").unwrap();
@@ -317,6 +323,7 @@ fn drops_of(report: &Value) -> DropCounts {
         unused: n("unused"),
         bad_value: n("bad_value"),
         stale_time: n("stale_time"),
+        future_time: n("future_time"),
         too_long: n("too_long"),
         bytes_skipped: n("bytes_skipped"),
     }
@@ -329,6 +336,7 @@ fn add(a: &mut DropCounts, b: &DropCounts) {
     a.unused += b.unused;
     a.bad_value += b.bad_value;
     a.stale_time += b.stale_time;
+    a.future_time += b.future_time;
     a.too_long += b.too_long;
     a.bytes_skipped += b.bytes_skipped;
 }
@@ -341,6 +349,7 @@ fn minus(a: &DropCounts, b: &DropCounts) -> DropCounts {
         unused: a.unused - b.unused,
         bad_value: a.bad_value - b.bad_value,
         stale_time: a.stale_time - b.stale_time,
+        future_time: a.future_time - b.future_time,
         too_long: a.too_long - b.too_long,
         bytes_skipped: a.bytes_skipped - b.bytes_skipped,
     }
@@ -1195,6 +1204,10 @@ fn lockstep_run(
     let mut cargs = flight.to_vec();
     cargs.extend(["--out", ctl_log.to_str().unwrap()]);
     let mut controller = Proc::spawn(&d, "controller", &cargs);
+    bridge.wait_for_event("peer_found");
+    // A state sent before the bridge has a controller is not kept for it unless it is the
+    // newest: the peer here sends each state once, so it waits for the controller first.
+    bridge.wait_for_event("peer_found");
 
     let mut peer = Peer::new(protocol, link, seed);
     let kinds = peer.kinds();
@@ -1474,6 +1487,7 @@ fn flood_from_the_peer(protocol: Protocol, seed: u64) -> (Value, Value, Flood, M
     let mut cargs = flight.to_vec();
     cargs.extend(["--out", ctl_log.to_str().unwrap()]);
     let mut controller = Proc::spawn(&d, "controller", &cargs);
+    bridge.wait_for_event("peer_found");
 
     let mut peer = Peer::new(protocol, LinkKind::Datagram, seed);
     let valid: Vec<Item> = (0..=steps).map(|k| peer.valid(k * 1000)).collect();
@@ -1788,6 +1802,7 @@ fn stranger_flooding_a_listening_bridge_is_counted_and_cannot_hold_off_the_state
     let mut cargs = flight.to_vec();
     cargs.extend(["--out", ctl_log.to_str().unwrap()]);
     let mut controller = Proc::spawn(&d, "controller", &cargs);
+    bridge.wait_for_event("peer_found");
 
     let mut peer = Peer::new(Protocol::Mavlink, LinkKind::Datagram, 7);
     let valid: Vec<Item> = (0..=steps).map(|k| peer.valid(k * 1000)).collect();

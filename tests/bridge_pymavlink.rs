@@ -130,13 +130,13 @@ impl Drop for Proc {
 
 fn peer(args: &[&str]) -> Proc {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/mavlink_vehicle.py");
-    let child = Command::new("python3")
+    let child = python_with(&["pymavlink"])
         .arg(script)
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("python3 runs the peer");
+        .expect("the tests' Python runs the peer");
     Proc::new("mavlink_vehicle.py", child)
 }
 

@@ -3,6 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+mod common;
+
 fn hil(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_hil"))
         .args(args)
@@ -165,17 +167,12 @@ fn gains_json_has_the_documented_shape_for_every_law() {
 fn gains_agree_with_scipy() {
     // An independent CARE solver, and the hover model written out again from the ERRATA.
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scipy_gains.py");
-    let o = Command::new("python3")
+    let o = common::python_with(&["numpy", "scipy"])
         .arg(&script)
         .arg(env!("CARGO_BIN_EXE_hil"))
         .output()
-        .expect("python3 runs");
-    assert!(
-        o.status.success(),
-        "{}{}\n(needs numpy and scipy: python3 -m pip install -r tests/requirements.txt)",
-        stdout(&o),
-        stderr(&o)
-    );
+        .expect("the tests' Python runs");
+    assert!(o.status.success(), "{}{}", stdout(&o), stderr(&o));
     assert!(stdout(&o).contains("all gains agree with SciPy"));
 }
 

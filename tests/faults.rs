@@ -103,7 +103,10 @@ fn every_kill_of_the_controller_the_plant_and_the_bridge_is_detected_survived_an
     assert_eq!(roles["plant"]["log_rows_missing_after_sigint"], 0);
 }
 
-fn flight_with_logs(d: &Domain, dir: &Path) -> (std::process::Child, std::process::Child, PathBuf) {
+fn flight_with_logs(
+    d: &Domain,
+    dir: &Path,
+) -> (std::process::Child, std::process::Child, PathBuf, Events) {
     let log = dir.join("plant.csv");
     let flight = [
         "--law",
@@ -116,9 +119,9 @@ fn flight_with_logs(d: &Domain, dir: &Path) -> (std::process::Child, std::proces
     ];
     let mut p = flight.to_vec();
     p.extend(["--out", log.to_str().unwrap()]);
-    let plant = d.spawn("plant", &p);
+    let (plant, events) = d.spawn_with_events("plant", &p);
     let ctl = d.spawn("controller", &flight);
-    (plant, ctl, log)
+    (plant, ctl, log, events)
 }
 
 fn signal(pid: u32, sig: i32) {
@@ -131,13 +134,8 @@ fn signal(pid: u32, sig: i32) {
 fn sigint_leaves_a_complete_log_and_an_end_record_saying_so() {
     let dir = tempfile::tempdir().unwrap();
     let d = Domain::new();
-    let (mut plant, ctl, log) = flight_with_logs(&d, dir.path());
-    let err = watch(&mut plant);
-    assert!(wait_for_text(
-        &err,
-        "armed by the first command",
-        Duration::from_secs(20)
-    ));
+    let (plant, ctl, log, events) = flight_with_logs(&d, dir.path());
+    assert!(events.wait_for("armed", Duration::from_secs(20)));
     std::thread::sleep(Duration::from_secs(2));
     signal(plant.id(), libc::SIGINT);
     let pv = json_of(&plant.wait_with_output().unwrap(), "hil plant");
@@ -158,13 +156,8 @@ fn sigint_leaves_a_complete_log_and_an_end_record_saying_so() {
 fn a_killed_controller_leaves_the_plant_log_complete_to_the_end() {
     let dir = tempfile::tempdir().unwrap();
     let d = Domain::new();
-    let (mut plant, mut ctl, log) = flight_with_logs(&d, dir.path());
-    let err = watch(&mut plant);
-    assert!(wait_for_text(
-        &err,
-        "armed by the first command",
-        Duration::from_secs(20)
-    ));
+    let (plant, mut ctl, log, events) = flight_with_logs(&d, dir.path());
+    assert!(events.wait_for("armed", Duration::from_secs(20)));
     std::thread::sleep(Duration::from_millis(1500));
     kill9(&mut ctl);
     let pv = json_of(&plant.wait_with_output().unwrap(), "hil plant");
@@ -198,24 +191,18 @@ fn a_killed_plant_loses_at_most_the_last_flush_of_its_log() {
     ];
     let mut p = flight.to_vec();
     p.extend(["--out", log.to_str().unwrap()]);
-    let mut plant = d.spawn("plant", &p);
+    let (mut plant, events) = d.spawn_with_events("plant", &p);
     let mut c = flight.to_vec();
     c.extend(["--out", seen.to_str().unwrap()]);
-    let mut ctl = d.spawn("controller", &c);
-    let err = watch(&mut plant);
-    assert!(wait_for_text(
-        &err,
-        "armed by the first command",
-        Duration::from_secs(20)
-    ));
+    let (ctl, ctl_events) = d.spawn_with_events("controller", &c);
+    assert!(events.wait_for("armed", Duration::from_secs(20)));
     std::thread::sleep(Duration::from_millis(2500));
     kill9(&mut plant);
-    let cerr = watch(&mut ctl);
-    assert!(wait_for_text(
-        &cerr,
-        "stalled or died",
-        Duration::from_secs(10)
-    ));
+    assert!(
+        ctl_events.wait_for("peer_lost", Duration::from_secs(10)),
+        "the controller did not lose its plant: {}",
+        ctl_events.dump()
+    );
     signal(ctl.id(), libc::SIGINT);
     json_of(&ctl.wait_with_output().unwrap(), "hil controller");
     // The plant could not say how it ended: no end record; a supervisor writes one for it.
@@ -304,23 +291,20 @@ fn the_shared_memory_and_the_iceoryx2_folder_are_the_owners_only() {
         "--iox2-prefix",
         d.prefix(),
     ];
-    let spawn = |sub: &str| {
+    let events = Events::new();
+    let spawn = |sub: &str, extra: &[String]| {
         std::process::Command::new(HIL)
             .arg(sub)
             .args(flight)
+            .args(extra)
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap()
     };
-    let mut plant = spawn("plant");
-    let ctl = spawn("controller");
-    let err = watch(&mut plant);
-    assert!(wait_for_text(
-        &err,
-        "armed by the first command",
-        Duration::from_secs(20)
-    ));
+    let plant = spawn("plant", &events.args());
+    let ctl = spawn("controller", &[]);
+    assert!(events.wait_for("armed", Duration::from_secs(20)));
     let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
     let shm: Vec<PathBuf> = std::fs::read_dir("/dev/shm")
         .unwrap()

@@ -18,6 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use hil_common::clock::monotonic_ns;
+use hil_common::events::{EventKind, EventRecord};
 use hil_common::ipc::{DomainGuard, Inbox, IpcOptions, Outbox, join_domain};
 use hil_common::messages::{MAX_ROTOR_SPEED, RotorCommand, State, flags};
 use hil_common::state::{DPHI, PSI, VY, X, Z};
@@ -30,21 +31,53 @@ use common::*;
 // ---------------------------------------------------------------------------------------------
 // The processes, and what they report.
 
-/// A `hil` process whose stderr is watched; killed if the test fails before it ends.
+/// A `hil` process whose stderr and events are watched; killed if the test fails before it
+/// ends.
 struct Proc {
     what: String,
     child: Option<Child>,
     log: Arc<Mutex<String>>,
+    events: Events,
+}
+
+/// What a process left: its human log (for failure messages) and its events (what the test
+/// reads).
+struct Left {
+    log: String,
+    events: Vec<EventRecord>,
+}
+
+impl Left {
+    fn named(&self, event: &str) -> Vec<&EventRecord> {
+        self.events
+            .iter()
+            .filter(|e| e.kind.name() == event)
+            .collect()
+    }
+
+    fn count(&self, event: &str) -> usize {
+        self.named(event).len()
+    }
+}
+
+impl std::fmt::Display for Left {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for e in self.events.iter().filter(|e| e.kind.name() != "status") {
+            writeln!(f, "{e:?}")?;
+        }
+        f.write_str(&self.log)
+    }
 }
 
 impl Proc {
     fn spawn(d: &Domain, sub: &str, args: &[&str]) -> Self {
-        let mut child = d.spawn(sub, args);
+        let (mut child, events) = d.spawn_with_events(sub, args);
         let log = watch(&mut child);
         Self {
             what: format!("hil {sub}"),
             child: Some(child),
             log,
+            events,
         }
     }
 
@@ -56,21 +89,26 @@ impl Proc {
         self.log.lock().unwrap().clone()
     }
 
-    fn wait_for(&self, needle: &str, limit: Duration) {
+    /// Waits for an event named `event`.
+    fn wait_for(&self, event: &str, limit: Duration) {
         assert!(
-            wait_for_text(&self.log, needle, limit),
-            "{}: no `{needle}` within {limit:?}:\n{}",
+            self.events.wait_for(event, limit),
+            "{}: no `{event}` event within {limit:?}:\n{}\n{}",
             self.what,
+            self.events.dump(),
             self.log()
         );
     }
 
-    /// Waits for the process and returns its `--json` report and its log.
-    fn finish(mut self) -> (Value, String) {
+    /// Waits for the process and returns its `--json` report, its log and its events.
+    fn finish(mut self) -> (Value, Left) {
         let out = self.child.take().unwrap().wait_with_output().unwrap();
         // The stderr reader ends with the process; give it a moment to take the last lines.
         std::thread::sleep(Duration::from_millis(50));
-        let log = self.log();
+        let log = Left {
+            log: self.log(),
+            events: self.events.records(),
+        };
         assert!(
             out.status.success(),
             "{} failed ({}):\n{log}",
@@ -304,8 +342,8 @@ fn observe(d: &Domain, run_id: &str, stop: Arc<AtomicBool>) -> std::thread::Join
 const MS: u64 = 1_000_000;
 /// The free rig's rates (the defaults): 1 kHz plant and control.
 const PERIOD_NS: u64 = MS;
-/// The default `--cmd-timeout` and `--state-timeout` at 1 kHz: three control periods.
-const TIMEOUT_NS: u64 = 3 * PERIOD_NS;
+/// The default `--cmd-timeout` and `--state-timeout` of a free rig at 1 kHz: 50 ms.
+const TIMEOUT_NS: u64 = 50 * MS;
 const STALL: Duration = Duration::from_millis(300);
 /// Samples a subscriber holds (`BUFFER` in common/src/ipc.rs); older ones are overwritten.
 const BUFFER: u64 = 16;
@@ -322,10 +360,7 @@ fn free_rig(d: &Domain, run_id: &str) -> (Proc, Proc) {
     ];
     let ctl = Proc::spawn(d, "controller", &flight);
     let plant = Proc::spawn(d, "plant", &flight);
-    plant.wait_for(
-        "armed by the first command; flying",
-        Duration::from_secs(60),
-    );
+    plant.wait_for("armed", Duration::from_secs(60));
     // Let both loops run a while before the fault.
     std::thread::sleep(Duration::from_millis(1500));
     (plant, ctl)
@@ -410,7 +445,10 @@ fn a_stopped_controller_sends_the_plant_to_failsafe_and_is_counted_honestly_when
         entries - exits <= 1,
         "at most the last failsafe still open: {p}"
     );
-    assert!(plant_log.contains("FAILSAFE entered") && plant_log.contains("failsafe left"));
+    assert!(
+        plant_log.count("failsafe_entered") >= 1 && plant_log.count("failsafe_left") >= 1,
+        "{plant_log}"
+    );
     let in_failsafe: Vec<&State> = seen
         .states
         .iter()
@@ -502,7 +540,6 @@ fn a_stopped_controller_sends_the_plant_to_failsafe_and_is_counted_honestly_when
 fn a_stopped_plant_is_reported_lost_then_back_and_its_loop_skips_the_stall_without_a_burst() {
     let d = Domain::new();
     let (plant, ctl) = free_rig(&d, "stall-plant");
-    let logged_before = ctl.log().len();
     let st = stall(plant.pid(), STALL);
     let (pv, plant_log) = plant.finish();
     let (cv, ctl_log) = ctl.finish();
@@ -516,20 +553,18 @@ fn a_stopped_plant_is_reported_lost_then_back_and_its_loop_skips_the_stall_witho
 
     // The controller noticed the silence, said so, and said when the plant came back (the
     // controller is not stopped: it sees the silence as it happens).
-    let since_stop = &ctl_log[logged_before..];
-    let lost = since_stop
-        .find("no message from the plant")
-        .unwrap_or_else(|| panic!("no PeerLost after the plant stopped:\n{ctl_log}"));
+    let lost = ctl_log
+        .named("peer_lost")
+        .into_iter()
+        .find(|e| e.t_ns > st.stop_ns)
+        .unwrap_or_else(|| panic!("no peer_lost after the plant stopped:\n{ctl_log}"))
+        .t_ns;
     assert!(
-        since_stop[lost..].contains("it has stalled or died"),
-        "{ctl_log}"
+        ctl_log.named("peer_back").iter().any(|e| e.t_ns > lost),
+        "no peer_back after the peer_lost:\n{ctl_log}"
     );
-    assert!(
-        since_stop[lost..].contains("the plant is back after"),
-        "no PeerBack after the PeerLost:\n{ctl_log}"
-    );
-    // Going silent counts as a stale State (the one that did not come).
-    assert!(u(c, "stale_states") >= 1, "{c}");
+    // Going silent is a lost plant, counted.
+    assert!(u(c, "peer_lost") >= 1, "{c}");
     assert_eq!(u(c, "rejected_samples"), 0);
 
     // The plant's loop: the stall counted as overruns, the missed ticks skipped, not stepped
@@ -693,24 +728,45 @@ impl<N> Rogue<N> {
     }
 }
 
-/// One bad sample, and the log line that says it was refused.
+/// One bad sample, and the event that says it was refused.
 struct Bad<T> {
     kind: &'static str,
     sample: T,
-    /// The line the receiving process must log (all of these substrings).
-    says: Vec<String>,
+    /// The event the receiving process must raise.
+    says: Says,
 }
 
-/// Waits for a line of `log` holding every one of `parts`.
-fn wait_for_line(log: &Mutex<String>, parts: &[String], limit: Duration) -> bool {
+/// A `rejected` or `stale` event of `role`, with `what` (a prefix of it), `why` and `total`.
+#[derive(Debug, Clone)]
+struct Says {
+    role: &'static str,
+    stale: bool,
+    what: String,
+    why: Option<String>,
+    total: u64,
+}
+
+impl Says {
+    fn matches(&self, e: &EventRecord) -> bool {
+        match &e.kind {
+            EventKind::Rejected { what, why, total } if !self.stale => {
+                what.starts_with(&self.what)
+                    && *total == self.total
+                    && self.why.as_ref().is_none_or(|w| why == w)
+            }
+            EventKind::Stale { what, total } if self.stale => {
+                what.starts_with(&self.what) && *total == self.total
+            }
+            _ => false,
+        }
+    }
+}
+
+/// Waits for an event of `events` that `says` describes.
+fn wait_for_event(events: &Events, says: &Says, limit: Duration) -> bool {
     let start = Instant::now();
     while start.elapsed() < limit {
-        if log
-            .lock()
-            .unwrap()
-            .lines()
-            .any(|l| parts.iter().all(|p| l.contains(p.as_str())))
-        {
+        if events.records().iter().any(|e| says.matches(e)) {
             return true;
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -718,14 +774,24 @@ fn wait_for_line(log: &Mutex<String>, parts: &[String], limit: Duration) -> bool
     false
 }
 
-fn refused(role: &str, what: &str, field: &str, why: &str, total: u64) -> Vec<String> {
-    vec![format!(
-        "{role}: {what} refused (the value `{field}` is {why}); {total} refused so far"
-    )]
+fn refused(role: &'static str, what: &str, field: &str, why: &str, total: u64) -> Says {
+    Says {
+        role,
+        stale: false,
+        what: what.into(),
+        why: Some(format!("the value `{field}` is {why}")),
+        total,
+    }
 }
 
-fn stale(role: &str, what: &str, total: u64) -> Vec<String> {
-    vec![format!("{role}: stale {what} ignored; {total} so far")]
+fn stale(role: &'static str, what: &str, total: u64) -> Says {
+    Says {
+        role,
+        stale: true,
+        what: what.into(),
+        why: None,
+        total,
+    }
 }
 
 #[test]
@@ -759,7 +825,7 @@ fn a_rogue_publishing_bad_states_and_commands_is_refused_and_counted_and_lockste
         ]
         .concat(),
     );
-    plant.wait_for("flying", Duration::from_secs(60));
+    plant.wait_for("peer_found", Duration::from_secs(60));
 
     let mut r = rogue(&d, run_id);
     let limit = Duration::from_secs(10);
@@ -844,22 +910,19 @@ fn a_rogue_publishing_bad_states_and_commands_is_refused_and_counted_and_lockste
                 Bad {
                     kind: "a replayed sequence number",
                     sample: c,
-                    says: vec![
-                        "plant: stale RotorCommand (".into(),
-                        format!("ignored; {} so far", total(&mut sent_stale.0)),
-                    ],
+                    says: stale("plant", "RotorCommand (", total(&mut sent_stale.0)),
                 }
             }
         };
         r.cmds_out.send(bad.sample).unwrap();
         r.cmds_out.notify().unwrap();
         assert!(
-            wait_for_line(&plant.log, &bad.says, limit),
+            wait_for_event(&plant.events, &bad.says, limit),
             "the plant did not refuse {} ({:?}) with {:?}:\n{}",
             bad.kind,
             bad.sample,
             bad.says,
-            plant.log()
+            plant.events.dump()
         );
     }
 
@@ -958,19 +1021,19 @@ fn a_rogue_publishing_bad_states_and_commands_is_refused_and_counted_and_lockste
         };
         r.states_out.send(bad.sample).unwrap();
         r.states_out.notify().unwrap();
-        let by = if bad.says[0].starts_with("plant") {
+        let by = if bad.says.role == "plant" {
             &plant
         } else {
             &ctl
         };
         assert!(
-            wait_for_line(&by.log, &bad.says, limit),
+            wait_for_event(&by.events, &bad.says, limit),
             "{} did not refuse {} ({:?}) with {:?}:\n{}",
             by.what,
             bad.kind,
             bad.sample,
             bad.says,
-            by.log()
+            by.events.dump()
         );
     }
     // The rig took the last one in its stride too; then the rogue leaves, mid-flight.
@@ -998,16 +1061,12 @@ fn a_rogue_publishing_bad_states_and_commands_is_refused_and_counted_and_lockste
     // The controller followed the other session and came back (two switches), and answered it
     // once beyond the 10 001 genuine States. The plant refused that answer before its sequence
     // bookkeeping, so the controller's next command shows a gap of one there.
-    assert_eq!(
-        ctl_log.matches("a new plant session").count(),
-        2,
-        "{ctl_log}"
-    );
+    assert_eq!(ctl_log.count("peer_restarted"), 2, "{ctl_log}");
     assert_eq!(u(c, "steps"), 10_002, "{c}");
     assert_eq!(u(c, "dropped_samples"), 0, "{c}");
     assert_eq!(u(p, "dropped_samples"), 1, "{p}");
     // No rogue command got as far as the plant's session bookkeeping.
-    assert!(!plant_log.contains("new controller session"), "{plant_log}");
+    assert_eq!(plant_log.count("peer_restarted"), 0, "{plant_log}");
 
     // The trajectory is unaffected: the lockstep log is `hil sim`'s, byte for byte.
     assert_eq!(pv["log_rows"], 10_001);
@@ -1055,10 +1114,7 @@ fn in_a_free_rig_rogue_samples_published_too_long_ago_are_refused_as_stale() {
         "plant",
         &[&flight[..], &["--out", plant_csv.to_str().unwrap()]].concat(),
     );
-    plant.wait_for(
-        "armed by the first command; flying",
-        Duration::from_secs(60),
-    );
+    plant.wait_for("armed", Duration::from_secs(60));
     let mut r = rogue(&d, run_id);
     // Distinct from any rotor speed this flight commands (about 213 rad/s), below the limit.
     let rogue_omega = [250.0; 4];
@@ -1102,11 +1158,15 @@ fn in_a_free_rig_rogue_samples_published_too_long_ago_are_refused_as_stale() {
     // The controller took each State for a restarted plant (two switches: to it and back) and
     // never answered one: an answer would have come back to the plant as another plant's.
     assert_eq!(
-        ctl_log.matches("a new plant session").count() as u64,
+        ctl_log.count("peer_restarted") as u64,
         2 * sent,
         "{ctl_log}"
     );
-    assert!(!plant_log.contains("another plant's"), "{plant_log}");
+    assert!(
+        !plant_log.events.iter().any(|e| matches!(&e.kind,
+            EventKind::Stale { what, .. } if what.contains("another plant's"))),
+        "{plant_log}"
+    );
     // The plant never applied a rogue command: no step of the log flew its rotor speeds.
     assert_eq!(u(p, "dropped_log_rows"), 0);
     let rows = hil_common::runlog::read_file(&plant_csv).unwrap();

@@ -257,20 +257,19 @@ fn the_loops_allocate_nothing_after_start_up_in_every_sync_mode() {
 fn a_killed_controller_puts_the_plant_in_failsafe_and_a_restarted_one_brings_it_out() {
     let d = Domain::new();
     let flight = ["--law", "fl", "--duration", "8", "--cmd-timeout", "0.02"];
-    let mut plant = d.spawn("plant", &[&flight[..], &["--json"]].concat());
-    let plant_log = watch(&mut plant);
+    let (plant, events) = d.spawn_with_events("plant", &[&flight[..], &["--json"]].concat());
     let mut first = d.spawn("controller", &["--law", "fl", "--duration", "8"]);
     assert!(
-        wait_for_text(&plant_log, "flying", Duration::from_secs(20)),
-        "the plant never took off:\n{}",
-        plant_log.lock().unwrap()
+        events.wait_for("armed", Duration::from_secs(20)),
+        "the plant never took off: {}",
+        events.dump()
     );
     std::thread::sleep(Duration::from_millis(1000));
     kill9(&mut first);
     assert!(
-        wait_for_text(&plant_log, "FAILSAFE entered", Duration::from_secs(3)),
-        "no failsafe after the controller died:\n{}",
-        plant_log.lock().unwrap()
+        events.wait_for("failsafe_entered", Duration::from_secs(3)),
+        "no failsafe after the controller died: {}",
+        events.dump()
     );
     // The new controller finds the dead one's resources and removes them at start.
     let second = d.spawn("controller", &["--law", "fl", "--duration", "8", "--json"]);
@@ -286,9 +285,15 @@ fn a_killed_controller_puts_the_plant_in_failsafe_and_a_restarted_one_brings_it_
         p["failsafe_entries"], p["failsafe_exits"],
         "the plant must leave failsafe: {p}"
     );
-    let log = plant_log.lock().unwrap().clone();
-    assert!(log.contains("failsafe left"), "{log}");
-    assert!(log.contains("new controller session"), "{log}");
+    assert!(events.count("failsafe_left") >= 1, "{}", events.dump());
+    let restarted = events.named("peer_restarted");
+    assert_eq!(restarted.len(), 1, "{}", events.dump());
+    assert_eq!(
+        restarted[0].kind,
+        hil_common::events::EventKind::PeerRestarted {
+            peer: "controller".into()
+        }
+    );
     assert_eq!(v["processes"]["plant"]["ended"], "completed");
     assert!(c2["processes"]["controller"]["steps"].as_u64().unwrap() > 1000);
     assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
@@ -297,22 +302,32 @@ fn a_killed_controller_puts_the_plant_in_failsafe_and_a_restarted_one_brings_it_
 #[test]
 fn a_killed_plant_is_reported_by_the_controller() {
     let d = Domain::new();
-    let mut ctl = d.spawn("controller", &["--duration", "20", "--peer-timeout", "2"]);
-    let ctl_log = watch(&mut ctl);
-    let mut plant = d.spawn("plant", &["--duration", "20"]);
-    let plant_log = watch(&mut plant);
+    let (mut ctl, ctl_events) =
+        d.spawn_with_events("controller", &["--duration", "20", "--peer-timeout", "2"]);
+    let (mut plant, events) = d.spawn_with_events("plant", &["--duration", "20"]);
     assert!(
-        wait_for_text(&plant_log, "flying", Duration::from_secs(20)),
+        events.wait_for("armed", Duration::from_secs(20)),
         "{}",
-        plant_log.lock().unwrap()
+        events.dump()
     );
     std::thread::sleep(Duration::from_millis(500));
     kill9(&mut plant);
     let status = ctl.wait().unwrap();
-    let log = ctl_log.lock().unwrap().clone();
-    assert!(log.contains("no message from the plant"), "{log}");
-    assert!(log.contains("the plant has been silent"), "{log}");
-    assert_eq!(status.code(), Some(1), "{log}");
+    let lost = ctl_events.named("peer_lost");
+    assert_eq!(lost.len(), 1, "{}", ctl_events.dump());
+    let ended = ctl_events.named("ended");
+    match &ended[..] {
+        [e] => match &e.kind {
+            hil_common::events::EventKind::Ended { how, error } => {
+                assert_eq!(how, "error");
+                let error = error.as_deref().unwrap_or("");
+                assert!(error.contains("the plant has been silent"), "{error}");
+            }
+            other => panic!("{other:?}"),
+        },
+        other => panic!("not one ended record: {other:?}"),
+    }
+    assert_eq!(status.code(), Some(1), "{}", ctl_events.dump());
     // The controller's own exit removed the dead plant's resources (iceoryx2 cleans dead nodes
     // when a node of the domain goes).
     assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
@@ -321,13 +336,12 @@ fn a_killed_plant_is_reported_by_the_controller() {
 #[test]
 fn the_resources_of_killed_processes_are_removed_at_the_next_start() {
     let d = Domain::new();
-    let mut plant = d.spawn("plant", &["--duration", "20"]);
-    let plant_log = watch(&mut plant);
+    let (mut plant, events) = d.spawn_with_events("plant", &["--duration", "20"]);
     let mut ctl = d.spawn("controller", &["--duration", "20"]);
     assert!(
-        wait_for_text(&plant_log, "flying", Duration::from_secs(20)),
+        events.wait_for("armed", Duration::from_secs(20)),
         "{}",
-        plant_log.lock().unwrap()
+        events.dump()
     );
     kill9(&mut plant);
     kill9(&mut ctl);
@@ -391,13 +405,12 @@ fn two_runs_with_different_run_ids_at_once_do_not_interfere() {
 #[test]
 fn sigint_stops_both_processes_cleanly_with_their_reports() {
     let d = Domain::new();
-    let mut plant = d.spawn("plant", &["--duration", "30", "--json"]);
-    let plant_log = watch(&mut plant);
+    let (plant, events) = d.spawn_with_events("plant", &["--duration", "30", "--json"]);
     let ctl = d.spawn("controller", &["--duration", "30", "--json"]);
     assert!(
-        wait_for_text(&plant_log, "flying", Duration::from_secs(20)),
+        events.wait_for("armed", Duration::from_secs(20)),
         "{}",
-        plant_log.lock().unwrap()
+        events.dump()
     );
     std::thread::sleep(Duration::from_millis(500));
     unsafe {

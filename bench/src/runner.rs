@@ -262,7 +262,12 @@ fn run_bridge_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseR
     )?;
     let bridge = spawn(
         &mut sup,
-        peer("bridge", format!("udp://127.0.0.1:{port}"), bridge_cpu, true),
+        peer(
+            "bridge",
+            format!("udp://127.0.0.1:{port}"),
+            bridge_cpu,
+            true,
+        ),
     )?;
     if fifo {
         for id in [vehicle, bridge] {

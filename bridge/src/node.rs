@@ -40,6 +40,8 @@ use crate::wire::{self, Wire, WireError};
 pub const REARM_COMMANDS: u32 = 3;
 /// While the vehicle is silent (free), motors off are resent this often (ns).
 const LOST_RESEND_NS: u64 = 50_000_000;
+/// Datagrams read at most between two looks for the controller while it has not come.
+const PRE_CONTROLLER_READS: usize = 1024;
 /// Largest datagram or serial chunk read at once.
 const READ_BUF: usize = 4096;
 
@@ -100,8 +102,10 @@ pub struct BridgeReport {
     pub rearms: u64,
     /// Times the vehicle went silent for `state_timeout` (State published invalid).
     pub state_timeouts: u64,
-    /// Vehicle states that came while no controller was there yet: read (so that the wire is
-    /// drained and its garbage counted from the start), dropped and counted here.
+    /// Vehicle states that came while no controller was there yet and were superseded by a
+    /// newer one before it came: read (so that the wire is drained and its garbage counted
+    /// from the start), dropped and counted here. The newest is kept for the controller: a
+    /// lockstep simulator sends its first state once and waits for the answer.
     pub states_before_controller: u64,
     /// How many events of each kind the bridge had (`failsafe_entered`, `rearmed`, ...).
     pub events: std::collections::BTreeMap<String, u64>,
@@ -436,17 +440,22 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
     }
 
     /// Waits for a controller on the topics, reading the wire meanwhile: its garbage is counted
-    /// from the start, and what the vehicle sends before there is anyone to control it is
-    /// dropped and counted, not queued in the kernel to be decoded late. False if the peer
+    /// from the start, and the states the vehicle sends before there is anyone to control it
+    /// are not queued in the kernel to be decoded late: each is dropped and counted once a
+    /// newer one comes, and the newest is handed back, for the controller; `None` if the peer
     /// timeout or a signal came first.
-    fn wait_for_controller(&mut self, buf: &mut [u8]) -> Result<bool, BridgeError> {
+    fn wait_for_controller(
+        &mut self,
+        buf: &mut [u8],
+    ) -> Result<Option<Option<Observation>>, BridgeError> {
         let start = monotonic_ns();
         let mut told = false;
+        let mut newest: Option<Observation> = None;
         while !self.link.peer_present() {
             if self.shutdown.requested()
                 || monotonic_ns() - start > self.opts.peer_timeout.as_nanos() as u64
             {
-                return Ok(false);
+                return Ok(None);
             }
             if !told {
                 tracing::info!(
@@ -455,22 +464,36 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
                 );
                 told = true;
             }
-            if self.read_wire(Duration::from_millis(2), buf)?.is_some() {
-                self.r.states_before_controller += 1;
+            // Everything queued, then a short sleep on the wire.
+            let mut wait = Duration::from_millis(2);
+            for _ in 0..PRE_CONTROLLER_READS {
+                let before = self.codec.drops().total() + self.codec.drops().bytes_skipped;
+                let got = self.read_wire(wait, buf)?;
+                let after = self.codec.drops().total() + self.codec.drops().bytes_skipped;
+                if let Some(obs) = got {
+                    if newest.replace(obs).is_some() {
+                        self.r.states_before_controller += 1;
+                    }
+                } else if after == before {
+                    break;
+                }
+                wait = Duration::ZERO;
             }
         }
-        Ok(true)
+        self.events
+            .emit(LoopEvent::PeerFound { peer: "controller" });
+        Ok(Some(newest))
     }
 
     fn main_loop(&mut self) -> Result<&'static str, BridgeError> {
         let mut buf = [0u8; READ_BUF];
-        if !self.wait_for_controller(&mut buf)? {
+        let Some(mut pending) = self.wait_for_controller(&mut buf)? else {
             return Ok(if self.shutdown.requested() {
                 "signal"
             } else {
                 "no-controller"
             });
-        }
+        };
         // ArduPilot's physics waits for a first (idle) servo packet; it is sent again until the
         // first state comes, in case the physics started after us.
         let mut next_start = monotonic_ns();
@@ -511,7 +534,10 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             } else {
                 next_send.saturating_sub(now)
             };
-            let obs = self.read_wire(Duration::from_nanos(wait_ns), &mut buf)?;
+            let obs = match pending.take() {
+                Some(o) => Some(o),
+                None => self.read_wire(Duration::from_nanos(wait_ns), &mut buf)?,
+            };
             let now = monotonic_ns();
             if let Some(obs) = obs {
                 if self.state_lost {
@@ -525,7 +551,8 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
                         // A restarted vehicle: a new session, so that the controller starts
                         // afresh on it as on a restarted plant.
                         self.session = new_session();
-                        self.events.emit(LoopEvent::PeerRestarted { peer: "vehicle" });
+                        self.events
+                            .emit(LoopEvent::PeerRestarted { peer: "vehicle" });
                     }
                 }
                 self.last_obs = Some(obs);

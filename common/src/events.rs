@@ -75,26 +75,42 @@ pub struct Status {
 /// Something that happened, raised inside a loop (`Copy`, so the ring needs no allocation).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LoopEvent {
+    /// The peer appeared on the topics (its publisher is there): the loop starts.
+    PeerFound {
+        peer: &'static str,
+    },
     /// The first fresh command came: the plant (or the bridge) flies on it.
-    Armed { sim_time: f64 },
+    Armed {
+        sim_time: f64,
+    },
     /// No fresh command for `silent_ns`: the plant applies its failsafe (the bridge: motors off).
     FailsafeEntered {
         sim_time: f64,
         silent_ns: u64,
         zero: bool,
     },
-    FailsafeLeft { sim_time: f64, lasted_ns: u64 },
+    FailsafeLeft {
+        sim_time: f64,
+        lasted_ns: u64,
+    },
     /// The peer (`plant`, `controller`, `vehicle`) has been silent for `silent_ns`.
     PeerLost {
         peer: &'static str,
         silent_ns: u64,
         last_step: u64,
     },
-    PeerBack { peer: &'static str, silent_ns: u64 },
+    PeerBack {
+        peer: &'static str,
+        silent_ns: u64,
+    },
     /// A new session of the peer (it was restarted).
-    PeerRestarted { peer: &'static str },
+    PeerRestarted {
+        peer: &'static str,
+    },
     /// The bridge armed again after a failsafe.
-    Rearmed { fresh_commands: u32 },
+    Rearmed {
+        fresh_commands: u32,
+    },
     /// A sample from another process was refused.
     Rejected {
         what: &'static str,
@@ -102,7 +118,10 @@ pub enum LoopEvent {
         total: u64,
     },
     /// A sample that answers nothing awaited, repeats an older one, or is too old.
-    Stale { what: &'static str, total: u64 },
+    Stale {
+        what: &'static str,
+        total: u64,
+    },
     Status(Status),
 }
 
@@ -110,6 +129,9 @@ pub enum LoopEvent {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum EventKind {
+    PeerFound {
+        peer: String,
+    },
     Armed {
         sim_time: f64,
     },
@@ -160,6 +182,7 @@ impl EventKind {
     /// The `event` field of the record.
     pub fn name(&self) -> &'static str {
         match self {
+            EventKind::PeerFound { .. } => "peer_found",
             EventKind::Armed { .. } => "armed",
             EventKind::FailsafeEntered { .. } => "failsafe_entered",
             EventKind::FailsafeLeft { .. } => "failsafe_left",
@@ -178,6 +201,7 @@ impl EventKind {
 impl From<LoopEvent> for EventKind {
     fn from(e: LoopEvent) -> Self {
         match e {
+            LoopEvent::PeerFound { peer } => EventKind::PeerFound { peer: peer.into() },
             LoopEvent::Armed { sim_time } => EventKind::Armed { sim_time },
             LoopEvent::FailsafeEntered {
                 sim_time,
@@ -269,7 +293,9 @@ pub fn init_output(role: &'static str, path: Option<&Path>) -> io::Result<()> {
 /// Writes one record now, from any thread but a loop's (it locks and does I/O).
 pub fn record_at(t_ns: u64, kind: EventKind) {
     let Some(out) = OUTPUT.get() else { return };
-    let Ok(mut file) = out.file.lock() else { return };
+    let Ok(mut file) = out.file.lock() else {
+        return;
+    };
     let Some(f) = file.as_mut() else { return };
     let rec = EventRecord {
         t_ns,
@@ -442,6 +468,7 @@ fn log(role: &str, t_ns: u64, e: &EventKind, limit: &mut RateLimit) {
     };
     limit.last_line_ns = Some(t_ns);
     match e {
+        EventKind::PeerFound { peer } => tracing::info!("{role}: the {peer} is there{more}"),
         EventKind::Armed { sim_time } => {
             tracing::info!("{role}: armed by the first command at t = {sim_time:.3} s{more}")
         }
@@ -506,6 +533,7 @@ mod tests {
     #[test]
     fn every_loop_event_becomes_a_record_that_reads_back_the_same() {
         let events = [
+            LoopEvent::PeerFound { peer: "plant" },
             LoopEvent::Armed { sim_time: 0.0 },
             LoopEvent::FailsafeEntered {
                 sim_time: 1.0,
@@ -550,7 +578,10 @@ mod tests {
                 kind: e.into(),
             };
             let line = serde_json::to_string(&rec).unwrap();
-            assert!(line.contains(&format!("\"event\":\"{}\"", rec.kind.name())), "{line}");
+            assert!(
+                line.contains(&format!("\"event\":\"{}\"", rec.kind.name())),
+                "{line}"
+            );
             let back: EventRecord = serde_json::from_str(&line).unwrap();
             assert_eq!(back, rec);
         }

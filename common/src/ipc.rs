@@ -365,12 +365,16 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         }
     }
 
-    /// Sleeps until a writer notifies or `timeout` passes; returns whether it was woken.
+    /// Sleeps until a writer notifies or `timeout` passes; returns whether it was woken. A
+    /// signal that interrupts the sleep (SIGCONT after a SIGSTOP, say) is an early wake-up with
+    /// nothing, not an error: the caller looks at the messages and the clock again.
     #[inline]
     pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
-        let n = crate::alloc_count::in_ipc(|| self.listener.timed_wait(|_| {}, timeout))
-            .map_err(|e| self.io("event wait", e))?;
-        Ok(n > 0)
+        match crate::alloc_count::in_ipc(|| self.listener.timed_wait(|_| {}, timeout)) {
+            Ok(n) => Ok(n > 0),
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(false),
+            Err(e) => Err(self.io("event wait", e)),
+        }
     }
 
     /// Drops pending wake-ups without sleeping.

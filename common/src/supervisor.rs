@@ -444,7 +444,8 @@ impl Supervisor {
     pub fn finish(&mut self, id: ChildId) -> Finished {
         self.kill9(id);
         let c = self.get_mut(id);
-        let join = |h: Option<JoinHandle<Vec<u8>>>| h.and_then(|h| h.join().ok()).unwrap_or_default();
+        let join =
+            |h: Option<JoinHandle<Vec<u8>>>| h.and_then(|h| h.join().ok()).unwrap_or_default();
         let stdout = join(c.stdout.take());
         let stderr = join(c.stderr.take());
         if let Some(h) = c.events_reader.take() {
@@ -466,9 +467,25 @@ impl Supervisor {
         }
     }
 
+    /// Once the child has ended, waits (up to a second) for its last events to be read: the
+    /// reader sees the end of the pipe when the child is gone.
+    fn settle_events(&mut self, id: ChildId) {
+        if self.alive(id) {
+            return;
+        }
+        let deadline = Instant::now() + Duration::from_secs(1);
+        let c = self.get_mut(id);
+        while c.events_reader.as_ref().is_some_and(|h| !h.is_finished())
+            && Instant::now() < deadline
+        {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
     /// Why a child that failed failed, in one line: its exit, and the error its `ended` event
     /// gave (or, from a program that gives no events, the last line of its stderr).
     pub fn failure(&mut self, id: ChildId) -> String {
+        self.settle_events(id);
         let status = self.status(id);
         let c = self.get(id);
         let why = c
@@ -523,7 +540,10 @@ exit 3"#;
         assert!(sup.wait_for(id, Duration::from_secs(10)));
         assert_eq!(sup.status(id).and_then(|s| s.code()), Some(3));
         let msg = sup.failure(id);
-        assert!(msg.contains("the x process failed") && msg.contains("it broke"), "{msg}");
+        assert!(
+            msg.contains("the x process failed") && msg.contains("it broke"),
+            "{msg}"
+        );
         let done = sup.finish(id);
         assert_eq!(done.events.len(), 2);
         assert_eq!(done.error(), Some("it broke"));

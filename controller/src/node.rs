@@ -256,6 +256,9 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
         next_status_ns: 0,
     };
     let waited = lp.wait_for_plant()?;
+    if waited {
+        lp.events.emit(LoopEvent::PeerFound { peer: "plant" });
+    }
     let grant = rt::apply(&opts.rt)?;
     grant.log();
     let mut pacer = Pacer::new(PacerConfig::new(opts.timing.control_period_ns(), opts.wait))?;

@@ -325,6 +325,10 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     if waited.is_none() {
         tracing::info!("plant: stopped by a signal before the controller came");
     }
+    let mut events = events;
+    if waited.is_some() {
+        events.emit(LoopEvent::PeerFound { peer: "controller" });
+    }
     let grant = rt::apply(&opts.rt)?;
     grant.log();
 
@@ -598,7 +602,8 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 match got {
                     Waited::Got(cmd) => {
                         let now = monotonic_ns();
-                        self.latency.record(now.saturating_sub(cmd.state_publish_ns));
+                        self.latency
+                            .record(now.saturating_sub(cmd.state_publish_ns));
                         self.commands.fresh(now);
                         self.apply(&cmd);
                     }

@@ -63,8 +63,10 @@ pub fn options(
         transport: args.run.transport(),
         sync: args.run.sync.into(),
         wait,
-        rt: args.rt
-            .request(wait, args.run.sync != super::process_args::SyncArg::Lockstep),
+        rt: args.rt.request(
+            wait,
+            args.run.sync != super::process_args::SyncArg::Lockstep,
+        ),
         timing: flight.timing,
         state_timeout,
         peer_timeout: args.run.peer_timeout(),

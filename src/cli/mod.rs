@@ -45,16 +45,16 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Sim(args) => sim::run(args),
         Command::Run(args) => run::run(args),
         Command::Bench(args) => bench::run(args),
-        Command::Bridge(args) => process("bridge", &args.events.clone(), || {
-            bridge::run_bridge(args)
-        }),
+        Command::Bridge(args) => {
+            process("bridge", &args.events.clone(), || bridge::run_bridge(args))
+        }
         Command::Vehicle(args) => process("vehicle", &args.events.clone(), || {
             bridge::run_vehicle(args)
         }),
         Command::Plant(args) => process("plant", &args.events.clone(), || plant::run(args)),
-        Command::Controller(args) => process("controller", &args.events.clone(), || {
-            controller::run(args)
-        }),
+        Command::Controller(args) => {
+            process("controller", &args.events.clone(), || controller::run(args))
+        }
         Command::Gains(args) => gains::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Soak(args) => soak::run(args),

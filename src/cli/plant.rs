@@ -80,7 +80,9 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
         sync,
         realtime: args.realtime,
         wait,
-        rt: args.rt.request(wait, sync != SyncMode::Lockstep || args.realtime),
+        rt: args
+            .rt
+            .request(wait, sync != SyncMode::Lockstep || args.realtime),
         params: flight.config.params,
         disturbance: flight.config.disturbance,
         ground: sync != SyncMode::Lockstep,

@@ -120,7 +120,10 @@ pub fn loop_table_json(procs: &[(&str, Value)]) -> String {
             procs
                 .iter()
                 .map(|(_, v)| {
-                    let ms = |k: &str| v[k].as_f64().map_or("-".into(), |ns| format!("{:.1}", ns / 1e6));
+                    let ms = |k: &str| {
+                        v[k].as_f64()
+                            .map_or("-".into(), |ns| format!("{:.1}", ns / 1e6))
+                    };
                     format!("{} / {}", ms("longest_gap_ns"), ms("lost_timeout_ns"))
                 })
                 .collect(),
@@ -152,7 +155,11 @@ pub fn loop_table_json(procs: &[(&str, Value)]) -> String {
                         .as_object()
                         .map(|m| m.iter().map(|(k, n)| format!("{k}: {n}")).collect())
                         .unwrap_or_default();
-                    if e.is_empty() { "none".into() } else { e.join(", ") }
+                    if e.is_empty() {
+                        "none".into()
+                    } else {
+                        e.join(", ")
+                    }
                 })
                 .collect(),
         ),

@@ -91,9 +91,11 @@ fn spec(name: &'static str, args: &[String], bar: &ProgressBar) -> Result<ChildS
     let b = bar.clone();
     let mut all = vec![name.to_owned()];
     all.extend_from_slice(args);
-    Ok(ChildSpec::new(name, exe, all).stderr(StderrTo::Forward(Box::new(move |line| {
-        b.suspend(|| eprintln!("[{name}] {line}"))
-    }))))
+    Ok(
+        ChildSpec::new(name, exe, all).stderr(StderrTo::Forward(Box::new(move |line| {
+            b.suspend(|| eprintln!("[{name}] {line}"))
+        }))),
+    )
 }
 
 /// The JSON report a finished child printed.

@@ -399,7 +399,8 @@ impl Rig<'_> {
             .collect();
         let n = self.done.len() + self.members.len();
         let _ = std::fs::write(
-            self.dir.join(format!("{}-{}-{n}.events.jsonl", m.role.name(), f.pid)),
+            self.dir
+                .join(format!("{}-{}-{n}.events.jsonl", m.role.name(), f.pid)),
             events,
         );
         self.done.push((m, f));
@@ -429,8 +430,8 @@ impl Rig<'_> {
     /// [`RECOVERED_ERROR_M`]. Ok(ms from `since` to the start of that stretch), or why not.
     fn wait_flying(&mut self, since: Instant, limit: Duration) -> Result<f64, String> {
         let who = self.integrator();
-        let since_ns = hil_common::clock::monotonic_ns()
-            .saturating_sub(since.elapsed().as_nanos() as u64);
+        let since_ns =
+            hil_common::clock::monotonic_ns().saturating_sub(since.elapsed().as_nanos() as u64);
         let mut why = "no status from the integrator yet".to_owned();
         while since.elapsed() < limit {
             for r in self.roles() {
@@ -772,7 +773,10 @@ pub fn run(args: SoakArgs) -> Result<(), Failure> {
         let _ = std::fs::remove_dir_all(t);
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report).map_err(runtime)?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(runtime)?
+        );
     } else {
         print!("{}", table(&report));
     }
@@ -858,7 +862,11 @@ mod tests {
         let ms = 1_000_000;
         // Falling (no command applied): never.
         let falling: Vec<_> = (0..20).map(|k| (k * 100 * ms, st(5, 0.1, false))).collect();
-        assert!(flying_since(&falling).unwrap_err().contains("no fresh command"));
+        assert!(
+            flying_since(&falling)
+                .unwrap_err()
+                .contains("no fresh command")
+        );
         // Far from the reference: never.
         let far: Vec<_> = (0..20).map(|k| (k * 100 * ms, st(k, 3.0, false))).collect();
         assert!(flying_since(&far).unwrap_err().contains("tracking error"));

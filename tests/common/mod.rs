@@ -126,3 +126,112 @@ pub fn kill9(child: &mut Child) {
     }
     let _ = child.wait();
 }
+
+/// The environment variable naming the Python the tests run their peers with; the README's test
+/// command points it at the virtual environment it makes (`target/venv`).
+pub const PYTHON_ENV: &str = "HIL_PYTHON";
+
+/// A command of the tests' Python (`HIL_PYTHON`, else `python3`) that has every one of
+/// `modules`: the test fails here, naming the missing module and how to get it, rather than
+/// later with an import error, and never skips.
+pub fn python_with(modules: &[&str]) -> Command {
+    let python = std::env::var(PYTHON_ENV).unwrap_or_else(|_| "python3".into());
+    for m in modules {
+        let o = Command::new(&python)
+            .args(["-c", &format!("import {m}")])
+            .output()
+            .unwrap_or_else(|e| panic!("cannot run the Python `{python}` ({PYTHON_ENV}): {e}"));
+        assert!(
+            o.status.success(),
+            "the Python `{python}` has no module `{m}` (tests/requirements.txt): run the \
+             README's test command, which installs it into target/venv and sets {PYTHON_ENV}\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    Command::new(python)
+}
+
+/// A process's events output (`--events`), read the way the tools read it: by record, never
+/// by searching the human log.
+pub struct Events {
+    path: std::path::PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+impl Events {
+    pub fn new() -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        Self {
+            path: dir.path().join("events.jsonl"),
+            _dir: dir,
+        }
+    }
+
+    /// `--events PATH`, to append to a process's arguments.
+    pub fn args(&self) -> [String; 2] {
+        ["--events".into(), self.path.display().to_string()]
+    }
+
+    pub fn records(&self) -> Vec<hil_common::events::EventRecord> {
+        hil_common::events::read_records(&std::fs::read_to_string(&self.path).unwrap_or_default())
+    }
+
+    /// The records named `event` so far.
+    pub fn named(&self, event: &str) -> Vec<hil_common::events::EventRecord> {
+        self.records()
+            .into_iter()
+            .filter(|r| r.kind.name() == event)
+            .collect()
+    }
+
+    pub fn count(&self, event: &str) -> usize {
+        self.named(event).len()
+    }
+
+    /// Waits up to `limit` for at least `n` records named `event`.
+    pub fn wait_for_n(&self, event: &str, n: usize, limit: Duration) -> bool {
+        let start = Instant::now();
+        while start.elapsed() < limit {
+            if self.count(event) >= n {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        false
+    }
+
+    pub fn wait_for(&self, event: &str, limit: Duration) -> bool {
+        self.wait_for_n(event, 1, limit)
+    }
+
+    /// Every record but the status ones, for a failure message.
+    pub fn dump(&self) -> String {
+        self.records()
+            .iter()
+            .filter(|r| r.kind.name() != "status")
+            .map(|r| format!("{r:?}\n"))
+            .collect()
+    }
+}
+
+impl Domain {
+    /// [`Domain::spawn`] with an events output of its own.
+    pub fn spawn_with_events(&self, sub: &str, args: &[&str]) -> (Child, Events) {
+        let ev = Events::new();
+        let a = ev.args();
+        let mut all: Vec<&str> = args.to_vec();
+        all.extend(a.iter().map(String::as_str));
+        (self.spawn(sub, &all), ev)
+    }
+}
+
+/// The kernel's drop count of the UDP socket bound to 127.0.0.1:`port` (/proc/net/udp, last
+/// column): datagrams that arrived while its receive queue was full. `None` if no such socket.
+pub fn kernel_drops(port: u16) -> Option<u64> {
+    let table = std::fs::read_to_string("/proc/net/udp").unwrap();
+    let local = format!("0100007F:{port:04X}");
+    table.lines().skip(1).find_map(|l| {
+        let cols: Vec<&str> = l.split_whitespace().collect();
+        (cols.get(1) == Some(&local.as_str())).then(|| cols.last().unwrap().parse().unwrap())
+    })
+}
