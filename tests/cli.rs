@@ -325,3 +325,55 @@ fn every_subcommand_help_has_an_example() {
         );
     }
 }
+
+/// `hil ARGS` with its stdout a pipe: closed before it writes (`closed_first`), or after one
+/// byte was read (`| head -c 1`); its exit status and stderr.
+fn with_stdout_closed(args: &[&str], closed_first: bool) -> (std::process::ExitStatus, String) {
+    use std::io::Read;
+    let (mut reader, writer) = std::io::pipe().unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_hil"));
+    cmd.args(args)
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped());
+    if closed_first {
+        drop(reader);
+        let o = cmd.output().unwrap();
+        return (o.status, stderr(&o));
+    }
+    let mut child = cmd.spawn().unwrap();
+    // The parent's copy of the write end went into `cmd`: drop it, or the pipe never closes.
+    drop(cmd);
+    let mut one = [0u8; 1];
+    reader.read_exact(&mut one).unwrap();
+    drop(reader);
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    (child.wait().unwrap(), err)
+}
+
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    for args in [
+        &["sim", "--json", "--duration", "1"][..],
+        &["sim", "--duration", "1"],
+        &["gains", "--law", "lqr", "--json"],
+        &["gains", "--law", "fl"],
+    ] {
+        for closed_first in [true, false] {
+            let (status, err) = with_stdout_closed(args, closed_first);
+            assert!(
+                !err.contains("panicked") && err.trim().is_empty(),
+                "hil {args:?} (stdout closed first: {closed_first}) said: {err}"
+            );
+            assert!(
+                status.success(),
+                "hil {args:?} (stdout closed first: {closed_first}): {status}"
+            );
+        }
+    }
+}

@@ -174,7 +174,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     })
     .map_err(runtime)?;
     bar.finish_and_clear();
-    print!("{}", report::table(&bench.report));
+    super::stdout::print(&report::table(&bench.report))?;
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&bench.report).map_err(runtime)?;
         std::fs::write(path, text)

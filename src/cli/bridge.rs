@@ -141,7 +141,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
     })?;
     let text = serde_json::to_string_pretty(&report).map_err(runtime)?;
     if args.json {
-        println!("{text}");
+        super::stdout::println(&text)?;
     } else {
         eprintln!("{text}");
     }
@@ -206,15 +206,12 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
         other => runtime(other),
     })?;
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).map_err(runtime)?
-        );
+        super::stdout::json(&report)?;
     } else {
-        print!(
-            "{}",
-            super::sim::summary_table_titled("hil vehicle", &report.summary)
-        );
+        super::stdout::print(&super::sim::summary_table_titled(
+            "hil vehicle",
+            &report.summary,
+        ))?;
     }
     Ok(())
 }

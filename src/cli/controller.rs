@@ -80,9 +80,9 @@ pub fn run(args: ControllerArgs) -> Result<(), Failure> {
     let report = node::run(&controller, &opts, &shutdown).map_err(runtime)?;
     if args.json {
         let v = controller_json(controller.kind().name(), &report);
-        println!("{}", serde_json::to_string_pretty(&v).map_err(runtime)?);
+        super::stdout::json(&v)?;
     } else {
-        print!("{}", loop_table(&[("controller", &report.process)]));
+        super::stdout::print(&loop_table(&[("controller", &report.process)]))?;
     }
     Ok(())
 }

@@ -33,12 +33,9 @@ pub fn run(args: GainsArgs) -> Result<(), Failure> {
     let design = Design::new(kind, &config.params, &config.controller).map_err(input)?;
     let report = GainsReport::new(kind, &config.params, &design).map_err(runtime)?;
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).map_err(runtime)?
-        );
+        super::stdout::json(&report)?;
     } else {
-        print!("{}", text(&report));
+        super::stdout::print(&text(&report))?;
     }
     Ok(())
 }

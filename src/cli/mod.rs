@@ -13,6 +13,7 @@ mod report;
 mod run;
 mod sim;
 mod soak;
+mod stdout;
 
 use std::process::ExitCode;
 

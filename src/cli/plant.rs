@@ -103,13 +103,13 @@ pub fn run(args: PlantArgs) -> Result<(), Failure> {
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = node::run(&opts, &shutdown).map_err(runtime)?;
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&plant_json(&report)).map_err(runtime)?
-        );
+        super::stdout::json(&plant_json(&report))?;
     } else {
-        print!("{}", summary_table_titled("hil plant", &report.summary));
-        print!("{}", loop_table(&[("plant", &report.process)]));
+        super::stdout::print(&format!(
+            "{}{}",
+            summary_table_titled("hil plant", &report.summary),
+            loop_table(&[("plant", &report.process)])
+        ))?;
     }
     Ok(())
 }

@@ -392,19 +392,19 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
         let _ = std::fs::remove_file(t);
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&pv).map_err(runtime)?);
+        super::stdout::json(&pv)?;
     } else {
         let summary: FlightSummary = serde_json::from_value(pv.clone())
             .context("the plant's report is not a flight summary")
             .map_err(runtime)?;
-        print!("{}", summary_table_titled("hil run", &summary));
-        print!(
-            "{}",
+        super::stdout::print(&format!(
+            "{}{}",
+            summary_table_titled("hil run", &summary),
             loop_table_json(&[
                 ("plant", pv["processes"]["plant"].clone()),
                 ("controller", cv["processes"]["controller"].clone())
             ])
-        );
+        ))?;
     }
     if interrupted {
         return Err(runtime(anyhow!(

@@ -51,10 +51,9 @@ pub fn run(args: SimArgs) -> Result<(), Failure> {
             .map_err(runtime)?;
     }
     if args.json {
-        let text = serde_json::to_string_pretty(&outcome.summary).map_err(runtime)?;
-        println!("{text}");
+        super::stdout::json(&outcome.summary)?;
     } else {
-        print!("{}", summary_table(&outcome.summary));
+        super::stdout::print(&summary_table(&outcome.summary))?;
     }
     Ok(())
 }

@@ -701,12 +701,9 @@ pub fn run(args: SoakArgs) -> Result<(), Failure> {
         let _ = std::fs::remove_dir_all(t);
     }
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).map_err(runtime)?
-        );
+        super::stdout::json(&report)?;
     } else {
-        print!("{}", table(&report));
+        super::stdout::print(&table(&report))?;
     }
     Ok(())
 }
