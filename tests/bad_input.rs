@@ -1134,6 +1134,13 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
     let mut option_count = 0;
     let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     let mut tested = Vec::new();
+    // Every option of any subcommand: one that a subcommand does not list is refused by it (the
+    // bridge has no `--transport`, the vehicle no `--iox2-prefix`), not taken and ignored.
+    let every_option: BTreeMap<String, Option<String>> = subcommands()
+        .iter()
+        .filter(|s| !EXEMPT_SUBCOMMANDS.iter().any(|(e, _)| e == s))
+        .flat_map(|s| options_of(s))
+        .collect();
     for sub in subcommands() {
         let sub = sub.as_str();
         if let Some((_, why)) = EXEMPT_SUBCOMMANDS.iter().find(|(s, _)| *s == sub) {
@@ -1176,6 +1183,23 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
                 what: extra.join(" "),
                 args,
                 expect: Expect::Refused(vec![what.to_owned()]),
+                _domain: domain,
+            });
+        }
+        for (name, placeholder) in &every_option {
+            if options.iter().any(|(n, _)| n == name) {
+                continue;
+            }
+            let mut extra = vec![name.clone()];
+            if placeholder.is_some() {
+                extra.push("1".into());
+            }
+            let (args, domain) = invocation(sub, &fx, &options, None, &extra);
+            cases.push(Case {
+                kind: "option: another subcommand's",
+                what: extra.join(" "),
+                args,
+                expect: Expect::Refused(vec![name.clone()]),
                 _domain: domain,
             });
         }

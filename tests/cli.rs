@@ -377,3 +377,40 @@ fn a_closed_stdout_ends_the_command_quietly() {
         }
     }
 }
+
+#[test]
+fn the_bridge_and_the_vehicle_refuse_the_options_they_do_not_use() {
+    let bridge = [
+        "bridge",
+        "--link",
+        "udp://127.0.0.1:9",
+        "--peer-timeout",
+        "0.2",
+    ];
+    let vehicle = [
+        "vehicle",
+        "--link",
+        "udp-listen://127.0.0.1:0",
+        "--peer-timeout",
+        "0.2",
+    ];
+    // The bridge speaks its own wire: no transport of the plant's.
+    for extra in [
+        &["--transport", "udp"][..],
+        &["--udp-port", "1"],
+        &["--uds-dir", "/tmp"],
+    ] {
+        refused(&[&bridge[..], extra].concat(), &[extra[0]]);
+    }
+    // The vehicle speaks no iceoryx2 at all.
+    for extra in [
+        &["--transport", "udp"][..],
+        &["--udp-port", "1"],
+        &["--uds-dir", "/tmp"],
+        &["--run-id", "x"],
+        &["--iox2-prefix", "x"],
+        &["--iox2-root", "/tmp/x/"],
+    ] {
+        refused(&[&vehicle[..], extra].concat(), &[extra[0]]);
+    }
+}

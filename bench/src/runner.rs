@@ -226,8 +226,8 @@ fn limit(opts: &RunOptions) -> Duration {
     Duration::from_secs_f64(60.0 + 3.0 * opts.duration_s)
 }
 
-/// The options every process of a case takes.
-fn common_args(opts: &RunOptions, case: &Case, index: usize) -> Vec<String> {
+/// The options every process of a case takes, the vehicle's iceoryx2-free loop included.
+fn common_args(opts: &RunOptions, case: &Case) -> Vec<String> {
     vec![
         "--law".into(),
         case.law.clone(),
@@ -241,14 +241,20 @@ fn common_args(opts: &RunOptions, case: &Case, index: usize) -> Vec<String> {
         case.sync.clone(),
         "--wait".into(),
         case.wait.clone(),
-        "--run-id".into(),
-        format!("bench-{index}"),
-        "--iox2-prefix".into(),
-        opts.prefix.clone(),
         "--peer-timeout".into(),
         PEER_TIMEOUT_S.into(),
         "--histograms".into(),
         "--json".into(),
+    ]
+}
+
+/// The iceoryx2 domain of the `index`-th case, for every process of it but the vehicle.
+fn domain_args(opts: &RunOptions, index: usize) -> Vec<String> {
+    vec![
+        "--run-id".into(),
+        format!("bench-{index}"),
+        "--iox2-prefix".into(),
+        opts.prefix.clone(),
     ]
 }
 
@@ -277,7 +283,8 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
     }
     let fifo = fifo(opts, case);
     let port = opts.udp_base_port.saturating_add((2 * index) as u16);
-    let mut common = common_args(opts, case, index);
+    let mut common = common_args(opts, case);
+    common.extend(domain_args(opts, index));
     common.extend([
         "--transport".into(),
         case.transport.clone(),
@@ -324,10 +331,14 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
 fn run_bridge_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResult, BenchError> {
     let fifo = fifo(opts, case);
     let port = opts.udp_base_port.saturating_add((2 * index) as u16);
-    let common = common_args(opts, case, index);
+    let common = common_args(opts, case);
+    let domain = domain_args(opts, index);
     let peer = |role: &str, link: String, cpu: usize| {
         let mut c = Command::new(&opts.exe);
         c.arg(role).args(&common).args(["--link", &link]);
+        if role != "vehicle" {
+            c.args(&domain);
+        }
         pin_before_exec(&mut c, cpu, opts.rt_priority.filter(|_| fifo));
         c
     };
@@ -355,6 +366,7 @@ fn run_bridge_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseR
     controller
         .arg("controller")
         .args(&common)
+        .args(&domain)
         .args(rt_args(opts, fifo))
         .args(["--cpu", &opts.cpus.1.to_string()]);
     let controller = start("controller", controller)?;

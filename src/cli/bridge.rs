@@ -15,7 +15,7 @@ use hil_common::sync::SyncMode;
 use hil_plant::node::LogOptions;
 
 use super::flight_args::FlightArgs;
-use super::process_args::RunArgs;
+use super::process_args::{DomainArgs, LoopArgs};
 use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -89,7 +89,10 @@ pub struct BridgeArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
     #[command(flatten)]
-    pub run: RunArgs,
+    pub domain: DomainArgs,
+    // The bridge speaks its own wire (`--link`), so it has no `--transport`.
+    #[command(flatten)]
+    pub pace: LoopArgs,
     #[command(flatten)]
     pub wire: WireArgs,
     /// No fresh RotorCommand for this long: motors off, disarmed. Default: 3 control periods
@@ -109,21 +112,21 @@ pub struct BridgeArgs {
 
 pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
     let flight = args.flight.flight()?;
-    args.run.ipc().config().map_err(input)?;
-    let sync: SyncMode = args.run.sync.into();
+    args.domain.ipc().config().map_err(input)?;
+    let sync: SyncMode = args.pace.sync.into();
     let control_rate = flight.timing.control_rate_hz;
     let cmd_timeout = args.cmd_timeout.unwrap_or(match sync {
         SyncMode::Lockstep => Duration::from_millis(100),
         _ => Duration::from_nanos(3 * flight.timing.control_period_ns()),
     });
     let opts = BridgeOptions {
-        topics: args.run.topics(),
-        ipc: args.run.ipc(),
+        topics: args.domain.topics(),
+        ipc: args.domain.ipc(),
         link: args.wire.link.clone(),
         bind: args.wire.bind,
         protocol: args.wire.protocol.into(),
         sync,
-        wait: args.run.wait.into(),
+        wait: args.pace.wait.into(),
         control_rate_hz: control_rate,
         omega_max: flight.config.params.omega_max,
         cmd_timeout,
@@ -131,8 +134,8 @@ pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
         peer_sysid: args.peer_sysid,
         origin: args.wire.origin,
         duration_s: Some(flight.timing.duration_s),
-        peer_timeout: args.run.peer_timeout(),
-        export_histograms: args.run.histograms,
+        peer_timeout: args.pace.peer_timeout(),
+        export_histograms: args.pace.histograms,
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = node::run(&opts, &shutdown).map_err(|e| match e {
@@ -158,8 +161,9 @@ pub fn run_bridge(args: BridgeArgs) -> Result<(), Failure> {
 pub struct VehicleArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
+    // The vehicle speaks no iceoryx2: no run id, no domain, no transport.
     #[command(flatten)]
-    pub run: RunArgs,
+    pub pace: LoopArgs,
     #[command(flatten)]
     pub wire: WireArgs,
     /// MAVLink: send ODOMETRY (LOCAL_NED / BODY_FRD) instead of HIL_STATE_QUATERNION.
@@ -177,15 +181,12 @@ pub struct VehicleArgs {
 
 pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
     let flight = args.flight.flight()?;
-    // The vehicle has no iceoryx2 topics, but takes the same options as its peers: refuse the
-    // same bad ones.
-    args.run.ipc().config().map_err(input)?;
     let opts = VehicleOptions {
         link: args.wire.link.clone(),
         bind: args.wire.bind,
         protocol: args.wire.protocol.into(),
-        sync: args.run.sync.into(),
-        wait: args.run.wait.into(),
+        sync: args.pace.sync.into(),
+        wait: args.pace.wait.into(),
         params: flight.config.params,
         disturbance: flight.config.disturbance,
         reference: flight.reference,
@@ -197,8 +198,8 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<(), Failure> {
             path,
             decimate: args.decimate,
         }),
-        peer_timeout: args.run.peer_timeout(),
-        export_histograms: args.run.histograms,
+        peer_timeout: args.pace.peer_timeout(),
+        export_histograms: args.pace.histograms,
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {

@@ -49,7 +49,7 @@ pub fn options(
 ) -> Result<(hil_controller::Controller, ControllerNodeOptions), Failure> {
     let flight = args.flight.flight()?;
     let controller = flight.controller().map_err(input)?;
-    let wait = args.run.wait.into();
+    let wait = args.run.pace.wait.into();
     let state_timeout = match args.state_timeout {
         Some(s) => Duration::from_secs_f64(s),
         None => default_state_timeout(&flight.timing, wait),
@@ -58,13 +58,13 @@ pub fn options(
         topics: args.run.topics(),
         ipc: args.run.ipc(),
         transport: args.run.transport(),
-        sync: args.run.sync.into(),
+        sync: args.run.pace.sync.into(),
         wait,
         rt: args.rt.request(wait),
         timing: flight.timing,
         state_timeout,
-        peer_timeout: args.run.peer_timeout(),
-        export_histograms: args.run.histograms,
+        peer_timeout: args.run.pace.peer_timeout(),
+        export_histograms: args.run.pace.histograms,
         log: args.out.clone().map(|path| LogOptions {
             path,
             decimate: args.decimate,

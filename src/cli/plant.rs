@@ -63,13 +63,13 @@ const LOCKSTEP_CMD_TIMEOUT: Duration = Duration::from_secs(2);
 
 pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
     let flight = args.flight.flight()?;
-    let sync: SyncMode = args.run.sync.into();
+    let sync: SyncMode = args.run.pace.sync.into();
     let cmd_timeout = match args.cmd_timeout {
         Some(s) => Duration::from_secs_f64(s),
         None if sync == SyncMode::Lockstep => LOCKSTEP_CMD_TIMEOUT,
         None => Duration::from_nanos(3 * flight.timing.control_period_ns()),
     };
-    let wait = args.run.wait.into();
+    let wait = args.run.pace.wait.into();
     Ok(PlantNodeOptions {
         topics: args.run.topics(),
         ipc: args.run.ipc(),
@@ -88,8 +88,8 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
             FailsafeArg::Hold => FailsafeMode::Hold,
             FailsafeArg::Zero => FailsafeMode::Zero,
         },
-        peer_timeout: args.run.peer_timeout(),
-        export_histograms: args.run.histograms,
+        peer_timeout: args.run.pace.peer_timeout(),
+        export_histograms: args.run.pace.histograms,
         log: args.out.clone().map(|path| LogOptions {
             path,
             decimate: args.decimate,

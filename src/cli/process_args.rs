@@ -1,5 +1,7 @@
-//! Options of the two processes (`hil plant`, `hil controller`) and of `hil run`, which passes
-//! them on: where the run lives, how the loops keep time, what real-time settings to ask for.
+//! Options of the processes (`hil plant`, `hil controller`, `hil bridge`, `hil vehicle`) and of
+//! `hil run`, which passes them on, in groups so that each command takes only those it uses:
+//! where the run lives, how the loops keep time, what carries the messages, what real-time
+//! settings to ask for.
 
 use std::time::Duration;
 
@@ -90,9 +92,9 @@ pub fn seconds(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Where a run lives: the same for both processes of a run.
+/// Where a run lives: the same for every process of a run that speaks iceoryx2.
 #[derive(Debug, Clone, Args)]
-pub struct RunArgs {
+pub struct DomainArgs {
     /// The run's topics are `hil/<RUN_ID>/state` and `hil/<RUN_ID>/rotor_cmd`.
     #[arg(long, default_value = "default", value_parser = run_id)]
     pub run_id: RunId,
@@ -102,12 +104,78 @@ pub struct RunArgs {
     /// iceoryx2 folder (default: iceoryx2's own, /tmp/iceoryx2).
     #[arg(long, value_name = "DIR", value_parser = iox2_root)]
     pub iox2_root: Option<String>,
+}
+
+impl DomainArgs {
+    pub fn topics(&self) -> Topics {
+        Topics::new(self.run_id.clone())
+    }
+    pub fn ipc(&self) -> IpcOptions {
+        IpcOptions {
+            prefix: self.iox2_prefix.clone(),
+            root: self.iox2_root.clone(),
+        }
+    }
+    /// The same options as arguments, for a supervisor to pass on.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v: Vec<String> = vec![
+            "--run-id".into(),
+            self.run_id.to_string(),
+            "--iox2-prefix".into(),
+            self.iox2_prefix.clone(),
+        ];
+        if let Some(root) = &self.iox2_root {
+            v.extend(["--iox2-root".into(), root.clone()]);
+        }
+        v
+    }
+}
+
+/// How a process's loop keeps time with its peer: the same for both ends of a run, whatever
+/// carries the messages.
+#[derive(Debug, Clone, Args)]
+pub struct LoopArgs {
     /// How the plant and the controller keep time with each other.
     #[arg(long, value_enum, default_value = "free")]
     pub sync: SyncArg,
     /// How a loop waits for its next deadline (and, in lockstep, for its peer).
     #[arg(long, value_enum, default_value = "hybrid")]
     pub wait: WaitArg,
+    /// Put every histogram whole (HdrHistogram V2, base64) into the JSON report, for `hil bench`.
+    #[arg(long, hide = true)]
+    pub histograms: bool,
+    /// How long to wait for the peer process to appear (s).
+    #[arg(long, default_value = "30", value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
+    pub peer_timeout: f64,
+}
+
+impl LoopArgs {
+    pub fn sync_name(&self) -> &'static str {
+        SyncMode::from(self.sync).name()
+    }
+    pub fn peer_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.peer_timeout)
+    }
+    /// The same options as arguments, for a supervisor to pass on.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v: Vec<String> = vec![
+            "--sync".into(),
+            self.sync_name().into(),
+            "--wait".into(),
+            WaitStrategy::from(self.wait).to_string(),
+            "--peer-timeout".into(),
+            self.peer_timeout.to_string(),
+        ];
+        if self.histograms {
+            v.push("--histograms".into());
+        }
+        v
+    }
+}
+
+/// What carries the messages between the plant and the controller.
+#[derive(Debug, Clone, Args)]
+pub struct TransportArgs {
     /// What carries the messages. The sockets are the baselines the framework is measured
     /// against.
     #[arg(long, value_enum, default_value = "iceoryx2")]
@@ -118,25 +186,11 @@ pub struct RunArgs {
     /// `--transport uds`: the folder of the two socket files (default: the temp folder).
     #[arg(long, value_name = "DIR", value_parser = super::existing_dir)]
     pub uds_dir: Option<std::path::PathBuf>,
-    /// Put every histogram whole (HdrHistogram V2, base64) into the JSON report, for `hil bench`.
-    #[arg(long, hide = true)]
-    pub histograms: bool,
-    /// How long to wait for the peer process to appear (s).
-    #[arg(long, default_value = "30", value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
-    pub peer_timeout: f64,
 }
 
-impl RunArgs {
-    pub fn topics(&self) -> Topics {
-        Topics::new(self.run_id.clone())
-    }
-    pub fn ipc(&self) -> IpcOptions {
-        IpcOptions {
-            prefix: self.iox2_prefix.clone(),
-            root: self.iox2_root.clone(),
-        }
-    }
-    pub fn transport(&self) -> Transport {
+impl TransportArgs {
+    /// The transport of the run `run_id` (its socket files are named after it).
+    pub fn transport(&self, run_id: &RunId) -> Transport {
         match self.transport {
             TransportArg::Iceoryx2 => Transport::Iceoryx2,
             TransportArg::Udp => {
@@ -149,48 +203,58 @@ impl RunArgs {
             TransportArg::Uds => {
                 let dir = self.uds_dir.clone().unwrap_or_else(std::env::temp_dir);
                 Transport::Uds {
-                    plant: dir.join(format!("hil-{}-plant.sock", self.run_id)),
-                    controller: dir.join(format!("hil-{}-controller.sock", self.run_id)),
+                    plant: dir.join(format!("hil-{run_id}-plant.sock")),
+                    controller: dir.join(format!("hil-{run_id}-controller.sock")),
                 }
             }
         }
     }
 
     /// The same options as arguments, for a supervisor to pass on.
-    pub fn to_args(&self) -> Vec<String> {
+    pub fn to_args(&self, run_id: &RunId) -> Vec<String> {
         let mut v: Vec<String> = vec![
-            "--run-id".into(),
-            self.run_id.to_string(),
-            "--iox2-prefix".into(),
-            self.iox2_prefix.clone(),
-            "--sync".into(),
-            self.sync_name().into(),
-            "--wait".into(),
-            WaitStrategy::from(self.wait).to_string(),
             "--transport".into(),
-            Transport::name(&self.transport()).into(),
+            Transport::name(&self.transport(run_id)).into(),
             "--udp-port".into(),
             self.udp_port.to_string(),
-            "--peer-timeout".into(),
-            self.peer_timeout.to_string(),
         ];
-        if let Some(root) = &self.iox2_root {
-            v.extend(["--iox2-root".into(), root.clone()]);
-        }
-        if self.histograms {
-            v.push("--histograms".into());
-        }
         if let Some(dir) = &self.uds_dir {
             v.extend(["--uds-dir".into(), dir.display().to_string()]);
         }
         v
     }
+}
 
-    pub fn sync_name(&self) -> &'static str {
-        SyncMode::from(self.sync).name()
+/// Every option of a run, for the processes that take them all (`hil plant`, `hil controller`)
+/// and `hil run`, which passes them on. `hil bridge` takes the domain and the loop (it speaks
+/// its own wire, not a transport); `hil vehicle` the loop alone (it speaks no iceoryx2).
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub domain: DomainArgs,
+    #[command(flatten)]
+    pub pace: LoopArgs,
+    #[command(flatten)]
+    pub carrier: TransportArgs,
+}
+
+impl RunArgs {
+    pub fn topics(&self) -> Topics {
+        self.domain.topics()
     }
-    pub fn peer_timeout(&self) -> Duration {
-        Duration::from_secs_f64(self.peer_timeout)
+    pub fn ipc(&self) -> IpcOptions {
+        self.domain.ipc()
+    }
+    pub fn transport(&self) -> Transport {
+        self.carrier.transport(&self.domain.run_id)
+    }
+
+    /// The same options as arguments, for a supervisor to pass on.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = self.domain.to_args();
+        v.extend(self.pace.to_args());
+        v.extend(self.carrier.to_args(&self.domain.run_id));
+        v
     }
 }
 

@@ -283,7 +283,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     bar.set_message(format!(
         "{} {}",
         super::flight_args::law_name(args.flight.law),
-        args.run.sync_name()
+        args.run.pace.sync_name()
     ));
 
     let mut plant = Proc::spawn("plant", &plant_args, &bar)?;
@@ -291,11 +291,11 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     // Watches the State topic for the progress bar; a third reader the loops never wait for.
     // Not flat out: a flight of a fraction of a second needs no bar, and every extra reader
     // costs the publisher a little on each sample.
-    let flat_out = args.run.sync == super::process_args::SyncArg::Lockstep && !args.realtime;
+    let flat_out = args.run.pace.sync == super::process_args::SyncArg::Lockstep && !args.realtime;
     let observer = if flat_out {
         None
     } else {
-        open_node(&format!("hil-run-{}", args.run.run_id), &config)
+        open_node(&format!("hil-run-{}", args.run.domain.run_id), &config)
             .and_then(|node| {
                 let topics = args.run.topics();
                 Inbox::<StateMsg>::open(&node, &topics.state(), &topics.state_event())
@@ -337,7 +337,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
             (Some(_), Some(_)) => break None,
             // The plant is done: the controller follows on the end of run (or its peer timeout).
             (Some(_), None) => {
-                ctl.stop(args.run.peer_timeout() + Duration::from_secs(1));
+                ctl.stop(args.run.pace.peer_timeout() + Duration::from_secs(1));
                 if let Some(s) = ctl.status
                     && !s.success()
                 {
@@ -382,7 +382,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
             "{} · {} · two processes, {} · plant {} Hz / control {} Hz",
             super::flight_args::law_name(args.flight.law),
             flight.reference.name(),
-            args.run.sync_name(),
+            args.run.pace.sync_name(),
             flight.timing.plant_rate_hz,
             flight.timing.control_rate_hz
         );

@@ -386,26 +386,26 @@ struct Rig<'a> {
 }
 
 impl Rig<'_> {
-    fn common(&self) -> Vec<String> {
+    /// The options of `role`: the flight and the loop for all, the iceoryx2 domain for all but
+    /// the vehicle (it speaks none, and refuses the options).
+    fn common(&self, role: Role) -> Vec<String> {
         let a = self.args;
-        let mut v: Vec<String> = [
-            "--law",
-            law_name(a.law),
-            "--sync",
-            "free",
-            "--run-id",
-            "soak",
-            "--iox2-prefix",
-            &a.iox2_prefix,
-            "--json",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+        let mut v: Vec<String> = ["--law", law_name(a.law), "--sync", "free", "--json"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         // Longer than the soak: it is the soak that ends the flight, with SIGINT.
         v.extend(["--duration".into(), format!("{}", a.duration + 3600.0)]);
-        if let Some(root) = &a.iox2_root {
-            v.extend(["--iox2-root".into(), root.clone()]);
+        if role != Role::Vehicle {
+            v.extend([
+                "--run-id".into(),
+                "soak".into(),
+                "--iox2-prefix".into(),
+                a.iox2_prefix.clone(),
+            ]);
+            if let Some(root) = &a.iox2_root {
+                v.extend(["--iox2-root".into(), root.clone()]);
+            }
         }
         v
     }
@@ -413,7 +413,7 @@ impl Rig<'_> {
     fn start(&mut self, role: Role) -> anyhow::Result<()> {
         self.counter += 1;
         let n = self.counter;
-        let mut args = self.common();
+        let mut args = self.common(role);
         let (vport, bport) = (self.args.port, self.args.port.wrapping_add(1));
         let log = match role {
             Role::Plant | Role::Vehicle => Some(self.dir.join(format!("{}-{n}.csv", role.name()))),

@@ -67,9 +67,14 @@ impl Domain {
         left
     }
 
+    /// `hil SUB ARGS` in this domain; `hil vehicle` speaks no iceoryx2 and refuses the
+    /// domain's options, so it gets none.
     pub fn hil(&self, sub: &str, args: &[&str]) -> Command {
         let mut c = Command::new(HIL);
-        c.arg(sub).args(args).args(self.args());
+        c.arg(sub).args(args);
+        if sub != "vehicle" {
+            c.args(self.args());
+        }
         c
     }
 
