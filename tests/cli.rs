@@ -315,7 +315,19 @@ fn plot_draws_a_png_from_a_run_log_and_sim_plot_does_too() {
 
 #[test]
 fn every_subcommand_help_has_an_example() {
-    for sub in ["sim", "gains", "plot"] {
+    let top = stdout(&hil(&["--help"]));
+    let subs: Vec<&str> = top
+        .split("Commands:")
+        .nth(1)
+        .expect("hil --help lists its commands")
+        .lines()
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|s| *s != "help")
+        .collect();
+    assert!(subs.contains(&"clean"), "{top}");
+    for sub in subs {
         let o = hil(&[sub, "--help"]);
         assert!(o.status.success());
         assert!(stdout(&o).contains("hil "), "{sub} --help has no example");

@@ -23,7 +23,7 @@ use std::fmt::Debug;
 use std::time::Duration;
 
 use iceoryx2::config::Config;
-use iceoryx2::node::NodeState;
+use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -138,12 +138,42 @@ pub fn open_node(name: &str, config: &Config) -> Result<Node<ipc::Service>, IpcE
         .map_err(|e| err(format!("{e:?}")))
 }
 
+/// A node of the domain as iceoryx2 lists it: its name and process, where its details are
+/// readable.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeInfo {
+    /// iceoryx2's id of the node (hex), unique in the domain.
+    pub id: String,
+    /// `hil-<role>-<run_id>` for ours; empty when its details are gone.
+    pub name: String,
+    pub pid: Option<i32>,
+    pub executable: String,
+}
+
+impl NodeInfo {
+    fn of(view: &impl NodeView) -> Self {
+        let details = view.details().as_ref();
+        Self {
+            id: view.id().to_string(),
+            name: details.map_or(String::new(), |d| d.name().as_str().to_owned()),
+            pid: details.map(|d| d.process_id().value()),
+            executable: details.map_or(String::new(), |d| d.executable().to_string()),
+        }
+    }
+}
+
 /// What [`remove_stale_resources`] found.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct StaleCleanup {
     pub dead_nodes: usize,
     pub removed: usize,
     pub failed: usize,
+    /// The dead nodes, each with whether its resources were removed.
+    pub dead: Vec<(NodeInfo, bool)>,
+    /// The live nodes, left alone.
+    pub alive: Vec<NodeInfo>,
+    /// Nodes iceoryx2 could not tell alive or dead (another user's, or half made), left alone.
+    pub unknown: usize,
 }
 
 /// Removes the resources of every dead node of the domain (a process killed before it could
@@ -151,20 +181,62 @@ pub struct StaleCleanup {
 pub fn remove_stale_resources(config: &Config) -> Result<StaleCleanup, IpcError> {
     let mut report = StaleCleanup::default();
     Node::<ipc::Service>::list(config, |state| {
-        if let NodeState::Dead(view) = state {
-            report.dead_nodes += 1;
-            match view.try_remove_stale_resources() {
-                Ok(()) => report.removed += 1,
-                Err(e) => {
-                    report.failed += 1;
-                    tracing::warn!("iceoryx2: cannot remove the resources of a dead node: {e:?}");
-                }
+        match state {
+            NodeState::Dead(view) => {
+                report.dead_nodes += 1;
+                let info = NodeInfo::of(&view);
+                let removed = match view.try_remove_stale_resources() {
+                    Ok(()) => {
+                        report.removed += 1;
+                        true
+                    }
+                    Err(e) => {
+                        report.failed += 1;
+                        tracing::warn!(
+                            "iceoryx2: cannot remove the resources of the dead node {}: {e:?}",
+                            info.id
+                        );
+                        false
+                    }
+                };
+                report.dead.push((info, removed));
             }
+            NodeState::Alive(view) => report.alive.push(NodeInfo::of(&view)),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => report.unknown += 1,
         }
         CallbackProgression::Continue
     })
     .map_err(|e| IpcError::List(format!("{e:?}")))?;
     Ok(report)
+}
+
+/// Every file of the domain: in /dev/shm and in its iceoryx2 folder (sockets included), whose
+/// name starts with the domain's prefix. A prefix that begins another domain's prefix matches
+/// that domain's files too.
+pub fn domain_files(config: &Config) -> Vec<std::path::PathBuf> {
+    let prefix = config.global.prefix.to_string();
+    let mut files = Vec::new();
+    let mut stack = vec![
+        std::path::PathBuf::from("/dev/shm"),
+        std::path::PathBuf::from(config.global.root_path().to_string()),
+    ];
+    while let Some(dir) = stack.pop() {
+        let shm = dir.as_os_str() == "/dev/shm";
+        for e in std::fs::read_dir(&dir)
+            .into_iter()
+            .flatten()
+            .filter_map(Result::ok)
+        {
+            let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
+            if is_dir && !shm {
+                stack.push(e.path());
+            } else if !is_dir && e.file_name().to_string_lossy().starts_with(&prefix) {
+                files.push(e.path());
+            }
+        }
+    }
+    files.sort();
+    files
 }
 
 /// Nodes of the domain, alive or not.

@@ -2,6 +2,7 @@
 
 mod bench;
 mod bridge;
+mod clean;
 mod controller;
 mod exe;
 mod flight_args;
@@ -39,6 +40,7 @@ enum Command {
     Gains(gains::GainsArgs),
     Plot(plot::PlotArgs),
     Soak(soak::SoakArgs),
+    Clean(clean::CleanArgs),
 }
 
 pub fn run(cli: Cli) -> Result<(), Failure> {
@@ -53,6 +55,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Gains(args) => gains::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Soak(args) => soak::run(args),
+        Command::Clean(args) => clean::run(args),
     }
 }
 

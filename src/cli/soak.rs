@@ -337,31 +337,8 @@ struct SoakReport {
 
 /// Files of the domain: in /dev/shm under the prefix, and in its iceoryx2 folder.
 fn domain_files(ipc: &IpcOptions) -> usize {
-    let shm = std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.filter_map(Result::ok)
-                .filter(|e| e.file_name().to_string_lossy().starts_with(&ipc.prefix))
-                .count()
-        })
-        .unwrap_or(0);
-    let mut folder = 0;
-    let root = ipc.root.clone().unwrap_or_else(|| "/tmp/iceoryx2/".into());
-    let mut stack = vec![PathBuf::from(root)];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir)
-            .into_iter()
-            .flatten()
-            .filter_map(Result::ok)
-        {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if e.file_type().is_ok_and(|t| t.is_dir()) {
-                stack.push(e.path());
-            } else if name.starts_with(&ipc.prefix) {
-                folder += 1;
-            }
-        }
-    }
-    shm + folder
+    ipc.config()
+        .map_or(0, |c| hil_common::ipc::domain_files(&c).len())
 }
 
 /// A small deterministic generator for the kill moments (splitmix64).
