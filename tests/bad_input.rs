@@ -16,7 +16,7 @@ use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use common::{Domain, HIL};
+use common::{Domain, HIL, in_default_folder, in_shm, test_prefixes};
 use toml::{Table, Value};
 
 /// The longest any one invocation may take before it is killed (and the case failed).
@@ -1297,4 +1297,10 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
         println!("  {e}");
     }
     run_all("options", fx.dir.path(), cases);
+    // Every invocation had a domain of its own, folder included (`hil bench` too): none left
+    // anything in iceoryx2's default folder, a refused or killed one neither.
+    let stray = in_default_folder(&test_prefixes());
+    assert!(stray.is_empty(), "left in the default folder: {stray:#?}");
+    let stray = in_shm(&test_prefixes());
+    assert!(stray.is_empty(), "left in /dev/shm: {stray:#?}");
 }

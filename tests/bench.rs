@@ -4,6 +4,14 @@
 
 use std::process::Command;
 
+mod common;
+use common::{HIL, in_default_folder, in_shm};
+
+/// A folder of the test's own for the benchmark's iceoryx2 files, as `--iox2-root` takes it.
+fn root_in(dir: &tempfile::TempDir) -> String {
+    format!("{}/", dir.path().join("iox2").display())
+}
+
 #[test]
 fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
     let dir = tempfile::tempdir().unwrap();
@@ -13,7 +21,7 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
         dir.path().join("b.png"),
     );
     let prefix = format!("hilb{}_", std::process::id());
-    let o = Command::new(env!("CARGO_BIN_EXE_hil"))
+    let o = Command::new(HIL)
         .args([
             "bench",
             "--laws",
@@ -30,6 +38,8 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
             "1",
             "--iox2-prefix",
             &prefix,
+            "--iox2-root",
+            &root_in(&dir),
             "--udp-port",
             "48600",
         ])
@@ -125,10 +135,11 @@ fn bench_bridge_adds_the_round_trip_through_the_bridge_next_to_its_iceoryx2_twin
     let dir = tempfile::tempdir().unwrap();
     let (json, hgrm) = (dir.path().join("b.json"), dir.path().join("hgrm"));
     let prefix = format!("hilbb{}_", std::process::id());
-    let o = Command::new(env!("CARGO_BIN_EXE_hil"))
+    let o = Command::new(HIL)
         .args(["bench", "--bridge", "--laws", "lqr", "--syncs", "lockstep"])
         .args(["--waits", "hybrid", "--baselines", "none", "--quick"])
-        .args(["--iox2-prefix", &prefix, "--udp-port", "48700"])
+        .args(["--iox2-prefix", &prefix, "--iox2-root", &root_in(&dir)])
+        .args(["--udp-port", "48700"])
         .args([
             "--json",
             json.to_str().unwrap(),
@@ -184,4 +195,57 @@ fn bench_bridge_adds_the_round_trip_through_the_bridge_next_to_its_iceoryx2_twin
         let path = hgrm.join(format!("lqr_lockstep_hybrid_bridge--{f}.hgrm"));
         assert!(path.exists(), "no {}", path.display());
     }
+}
+
+#[test]
+fn a_bench_whose_case_fails_stops_the_others_cleanly_and_leaves_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let prefix = format!("hilbf{}_", std::process::id());
+    let root = root_in(&dir);
+    // The bridge case is the second (index 1): its vehicle listens on the base port + 2, taken
+    // here, so it fails at once and the bench stops the bridge and the controller it started.
+    let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let base = (taken.local_addr().unwrap().port() - 2).to_string();
+    let o = Command::new(HIL)
+        .args(["bench", "--bridge", "--laws", "lqr", "--syncs", "lockstep"])
+        .args(["--waits", "hybrid", "--baselines", "none", "--quick"])
+        .args(["--iox2-prefix", &prefix, "--iox2-root", &root])
+        .args(["--udp-port", &base])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("the vehicle failed"), "{err}");
+    let stray = in_default_folder(&prefix);
+    assert!(stray.is_empty(), "left in the default folder: {stray:#?}");
+    // Stopped with SIGTERM, not killed: they left their domain as on SIGINT, and `hil clean`
+    // finds nothing to do.
+    let o = Command::new(HIL)
+        .args([
+            "clean",
+            "--json",
+            "--iox2-prefix",
+            &prefix,
+            "--iox2-root",
+            &root,
+        ])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(o.status.success(), "{v}");
+    assert_eq!(v["dead_nodes"], serde_json::json!([]), "{v}");
+    assert_eq!(v["files_before"], 0, "{v}");
+    let mut left: Vec<String> = Vec::new();
+    let mut stack = vec![dir.path().join("iox2")];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            if e.file_type().unwrap().is_dir() {
+                stack.push(e.path());
+            } else {
+                left.push(e.path().display().to_string());
+            }
+        }
+    }
+    left.extend(in_shm(&prefix));
+    assert!(left.is_empty(), "left behind: {left:#?} ({v})");
 }

@@ -46,20 +46,18 @@ fn floor_err(e: impl std::fmt::Display) -> BenchError {
 /// ways, `n` round trips; the round-trip times in ns. Both ends run on threads of their own, so
 /// that the caller's CPU affinity (which the cases' processes inherit) is left alone.
 pub fn iceoryx2_round_trip(
-    prefix: &str,
+    ipc: &IpcOptions,
     cpus: (usize, usize),
     n: u64,
 ) -> Result<Histogram<u64>, BenchError> {
-    let prefix = prefix.to_owned();
-    std::thread::spawn(move || ping_pong(&prefix, cpus, n))
+    let ipc = ipc.clone();
+    std::thread::spawn(move || ping_pong(&ipc, cpus, n))
         .join()
         .map_err(|_| BenchError::Floor("the ping thread panicked".into()))?
 }
 
-fn ping_pong(prefix: &str, cpus: (usize, usize), n: u64) -> Result<Histogram<u64>, BenchError> {
-    let config = IpcOptions::with_prefix(prefix)
-        .config()
-        .map_err(floor_err)?;
+fn ping_pong(ipc: &IpcOptions, cpus: (usize, usize), n: u64) -> Result<Histogram<u64>, BenchError> {
+    let config = ipc.config().map_err(floor_err)?;
     let (ping, pong) = ("hil/bench-floor/ping", "hil/bench-floor/pong");
     let (ping_ev, pong_ev) = ("hil/bench-floor/ping/event", "hil/bench-floor/pong/event");
     let cfg = config.clone();

@@ -76,7 +76,11 @@ pub fn run(
     let total = opts.cases.len() + 2;
     let r = &opts.run;
     progress(0, total, "floor: raw iceoryx2 round trip");
-    let floor_round_trip = floor::iceoryx2_round_trip(&r.prefix, r.cpus, opts.floor_round_trips)?;
+    let ipc = hil_common::ipc::IpcOptions {
+        prefix: r.prefix.clone(),
+        root: r.root.clone(),
+    };
+    let floor_round_trip = floor::iceoryx2_round_trip(&ipc, r.cpus, opts.floor_round_trips)?;
     progress(1, total, "floor: bare timer loop");
     let floor_timer = floor::timer_loop(r.cpus.1, r.rate_hz, r.duration_s, r.rt_priority);
     let mut results = Vec::with_capacity(opts.cases.len());

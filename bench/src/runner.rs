@@ -36,6 +36,8 @@ pub struct RunOptions {
     pub cpu_dma_latency: Option<i32>,
     /// The iceoryx2 domain of the benchmark.
     pub prefix: String,
+    /// Its iceoryx2 folder (default: iceoryx2's own).
+    pub root: Option<String>,
     /// UDP ports from here, two per case.
     pub udp_base_port: u16,
 }
@@ -117,6 +119,37 @@ fn last_error(stderr: &[u8]) -> String {
         .to_owned()
 }
 
+/// How long a process told to stop may take before it is killed.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+
+/// Stops the processes still running, only those this case started, by their own handles:
+/// SIGTERM first, which they take as SIGINT (they leave their iceoryx2 domain clean), SIGKILL
+/// after [`STOP_GRACE`]. A killed process leaves its iceoryx2 files behind, and one killed while
+/// it joins the domain leaves some that not even iceoryx2 can tell are its.
+fn stop(procs: &mut [Running]) {
+    for p in procs.iter().filter(|p| p.exited.is_none()) {
+        // SAFETY: kill(2) of our own child's pid, which it keeps until we wait for it.
+        unsafe {
+            libc::kill(p.child.id() as libc::pid_t, libc::SIGTERM);
+        }
+    }
+    let deadline = Instant::now() + STOP_GRACE;
+    for p in procs.iter_mut() {
+        while p.exited.is_none() {
+            match p.child.try_wait() {
+                Ok(Some(status)) => p.exited = Some(status),
+                Ok(None) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                _ => {
+                    let _ = p.child.kill();
+                    p.exited = p.child.wait().ok();
+                }
+            }
+        }
+    }
+}
+
 /// Waits for every process of `case`; their JSON reports, in order. The first one to fail (or
 /// the deadline) ends the others: a bridge with no vehicle, say, would wait forever.
 fn supervise(
@@ -147,13 +180,7 @@ fn supervise(
             std::thread::sleep(Duration::from_millis(5));
         }
     }
-    for p in &mut procs {
-        if p.exited.is_none() {
-            // Only the processes this case started, by their own handles.
-            let _ = p.child.kill();
-            p.exited = p.child.wait().ok();
-        }
-    }
+    stop(&mut procs);
     let outputs: Vec<(Vec<u8>, Vec<u8>)> = procs
         .iter_mut()
         .map(|p| {
@@ -250,12 +277,16 @@ fn common_args(opts: &RunOptions, case: &Case) -> Vec<String> {
 
 /// The iceoryx2 domain of the `index`-th case, for every process of it but the vehicle.
 fn domain_args(opts: &RunOptions, index: usize) -> Vec<String> {
-    vec![
+    let mut v: Vec<String> = vec![
         "--run-id".into(),
         format!("bench-{index}"),
         "--iox2-prefix".into(),
         opts.prefix.clone(),
-    ]
+    ];
+    if let Some(root) = &opts.root {
+        v.extend(["--iox2-root".into(), root.clone()]);
+    }
+    v
 }
 
 /// Whether SCHED_FIFO is asked for in `case`: spinning under SCHED_FIFO with RT throttling on

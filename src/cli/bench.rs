@@ -80,6 +80,10 @@ pub struct BenchArgs {
     /// The iceoryx2 domain of the benchmark.
     #[arg(long, default_value = "hil_bench_", value_name = "PREFIX")]
     pub iox2_prefix: String,
+    /// Its iceoryx2 folder, for every process of the benchmark (default: iceoryx2's own,
+    /// /tmp/iceoryx2).
+    #[arg(long, value_name = "DIR", value_parser = super::process_args::iox2_root)]
+    pub iox2_root: Option<String>,
     /// UDP ports used from here (two per case).
     #[arg(long, default_value_t = 47900, value_name = "PORT", value_parser = clap::value_parser!(u16).range(1..65535), allow_hyphen_values = true)]
     pub udp_port: u16,
@@ -112,9 +116,12 @@ fn rate(s: &str) -> Result<f64, String> {
 }
 
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
-    hil_common::ipc::IpcOptions::with_prefix(&args.iox2_prefix)
-        .config()
-        .map_err(input)?;
+    hil_common::ipc::IpcOptions {
+        prefix: args.iox2_prefix.clone(),
+        root: args.iox2_root.clone(),
+    }
+    .config()
+    .map_err(input)?;
     let duration = if args.quick { 2.0 } else { args.duration };
     let baselines: Vec<String> = args
         .baselines
@@ -158,6 +165,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             rt_priority: args.rt_priority,
             cpu_dma_latency: args.cpu_dma_latency,
             prefix: args.iox2_prefix.clone(),
+            root: args.iox2_root.clone(),
             udp_base_port: args.udp_port,
         },
         floor_round_trips: if args.quick { 20_000 } else { 200_000 },

@@ -87,6 +87,37 @@ impl Domain {
     }
 }
 
+/// The start of the prefix of every [`Domain`] of this test process.
+pub fn test_prefixes() -> String {
+    format!("hilt{}x", std::process::id())
+}
+
+/// Files in iceoryx2's default folder (/tmp/iceoryx2, sockets included) whose names start with
+/// `prefix`: what a domain given no folder of its own left behind.
+pub fn in_default_folder(prefix: &str) -> Vec<String> {
+    files_under("/tmp/iceoryx2", prefix)
+}
+
+/// Shared-memory files (/dev/shm) whose names start with `prefix`.
+pub fn in_shm(prefix: &str) -> Vec<String> {
+    files_under("/dev/shm", prefix)
+}
+
+fn files_under(top: &str, prefix: &str) -> Vec<String> {
+    let mut left = Vec::new();
+    let mut stack = vec![std::path::PathBuf::from(top)];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                stack.push(e.path());
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                left.push(e.path().display().to_string());
+            }
+        }
+    }
+    left
+}
+
 pub fn json_of(o: &Output, what: &str) -> Value {
     assert!(
         o.status.success(),
