@@ -71,7 +71,9 @@ pub enum DesignError {
         what: &'static str,
         source: CareError,
     },
-    #[error("the eigenvalue computation did not converge")]
+    #[error(
+        "the eigenvalues cannot be computed: a matrix entry is not finite, or the iteration did not converge"
+    )]
     Eigenvalues,
 }
 

@@ -63,7 +63,9 @@ pub enum CareError {
          (is (Q, A) detectable? a state with zero weight that A does not damp has no cost)"
     )]
     NoStabilizingSolution,
-    #[error("the eigenvalue computation did not converge")]
+    #[error(
+        "the eigenvalues cannot be computed: a matrix entry is not finite, or the iteration did not converge"
+    )]
     EigenvaluesDidNotConverge,
 }
 
