@@ -86,6 +86,14 @@ pub enum ParamError {
     NotPositive { key: String, value: f64 },
     #[error("`{key}` must be >= 0, got {value}")]
     Negative { key: String, value: f64 },
+    /// A value derived from keys that are each physical, but not together (or not in f64):
+    /// `keys` are those the user gave, `key = value` joined by `, `.
+    #[error("{keys}: {what} = {value}, not a finite speed > 0")]
+    Derived {
+        keys: String,
+        what: &'static str,
+        value: f64,
+    },
 }
 
 pub(crate) fn check_finite(key: &str, value: f64) -> Result<(), ParamError> {
@@ -157,13 +165,15 @@ pub struct PlantConfig {
 }
 
 impl PlantConfig {
-    /// Table I overridden by the keys that are set, validated.
+    /// Table I overridden by the keys that are set, validated: each key on its own, then the
+    /// rotor speeds derived from m, g and b (an extreme b gives Ω̄ = 0 or ∞), blamed on those
+    /// of the three that are set.
     pub fn params(&self) -> Result<Params, ParamError> {
         let d = Params::default();
         let m = self.m.unwrap_or(d.m);
         let g = self.g.unwrap_or(d.g);
         let b = self.b.unwrap_or(d.b);
-        let p = Params {
+        let mut p = Params {
             m,
             ix: self.ix.unwrap_or(d.ix),
             iy: self.iy.unwrap_or(d.iy),
@@ -173,9 +183,56 @@ impl PlantConfig {
             l: self.l.unwrap_or(d.l),
             g,
             j_tp: self.j_tp.unwrap_or(d.j_tp),
-            omega_max: self.omega_max.unwrap_or_else(|| default_omega_max(m, g, b)),
+            // Table I's until m, g and b are known to be physical.
+            omega_max: self.omega_max.unwrap_or(d.omega_max),
         };
         p.validate()?;
+        // Those of m, g and b the user gave that, back at Table I's, make `speed` usable: the
+        // key at fault (all given, if none is alone).
+        let usable = |v: f64| v.is_finite() && v > 0.0;
+        let check = |what: &'static str, speed: fn(f64, f64, f64) -> f64| {
+            let value = speed(m, g, b);
+            if usable(value) {
+                return Ok(value);
+            }
+            let given: Vec<(&str, f64)> = [("m", self.m), ("g", self.g), ("b", self.b)]
+                .into_iter()
+                .filter_map(|(k, v)| v.map(|v| (k, v)))
+                .collect();
+            let alone: Vec<(&str, f64)> = given
+                .iter()
+                .copied()
+                .filter(|(k, _)| {
+                    let at = |key, own, table_one| if *k == key { table_one } else { own };
+                    usable(speed(at("m", m, d.m), at("g", g, d.g), at("b", b, d.b)))
+                })
+                .collect();
+            let keys = if alone.is_empty() { given } else { alone };
+            let keys: Vec<String> = keys
+                .iter()
+                .map(|(k, v)| format!("`plant.{k}` = {v:?}"))
+                .collect();
+            Err(ParamError::Derived {
+                keys: keys.join(", "),
+                what,
+                value,
+            })
+        };
+        check("the hover rotor speed Ω̄ = ½·√(m·g/b)", |m, g, b| {
+            Params {
+                m,
+                g,
+                b,
+                ..Params::default()
+            }
+            .hover_rotor_speed()
+        })?;
+        if self.omega_max.is_none() {
+            p.omega_max = check(
+                "the rotor speed limit Ω_max = √(2·m·g/(4·b)) (plant.omega_max unset)",
+                default_omega_max,
+            )?;
+        }
         Ok(p)
     }
 }
@@ -248,6 +305,52 @@ mod tests {
             let err = cfg.params().unwrap_err().to_string();
             assert!(err.contains(key), "{err} should name {key}");
         }
+    }
+
+    #[test]
+    fn an_extreme_b_or_m_is_blamed_for_the_rotor_speed_it_derives() {
+        for (cfg, key) in [
+            (
+                PlantConfig {
+                    b: Some(f64::MAX),
+                    ..Default::default()
+                },
+                "`plant.b` = 1.7976931348623157e308",
+            ),
+            (
+                PlantConfig {
+                    b: Some(5e-324),
+                    ..Default::default()
+                },
+                "`plant.b` = 5e-324",
+            ),
+            (
+                PlantConfig {
+                    m: Some(f64::MAX),
+                    omega_max: Some(300.0),
+                    ..Default::default()
+                },
+                "`plant.m` = 1.7976931348623157e308",
+            ),
+        ] {
+            let err = cfg.params().unwrap_err().to_string();
+            assert!(err.contains(key) && err.contains("speed"), "{err}");
+            assert!(!err.contains("plant.omega_max`"), "{err}");
+        }
+        // m and g written at their defaults are not to blame.
+        let err = PlantConfig {
+            m: Some(1.0),
+            g: Some(9.81),
+            b: Some(f64::MAX),
+            ..Default::default()
+        }
+        .params()
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.starts_with("`plant.b` = 1.7976931348623157e308: "),
+            "{err}"
+        );
     }
 
     #[test]
