@@ -52,11 +52,60 @@ pub struct ConfigFile {
 }
 
 /// A configuration, parsed and checked.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Config {
     pub params: Params,
     pub disturbance: Disturbance,
     pub controller: ControllerConfig,
+    /// The file it was read from, to name the keys a later failure is due to.
+    source: Option<Source>,
+}
+
+/// The same configuration, wherever it was read from.
+impl PartialEq for Config {
+    fn eq(&self, other: &Self) -> bool {
+        (self.params, self.disturbance, &self.controller)
+            == (other.params, other.disturbance, &other.controller)
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Source {
+    path: PathBuf,
+    text: String,
+}
+
+/// The keys of a configuration file that a failure is due to: each of those the user wrote
+/// that, left out alone (its default in its place), lets the failing step succeed; or, when
+/// none does alone, every key written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Culprits {
+    pub path: PathBuf,
+    /// `(dotted key, value as written)`.
+    pub keys: Vec<(String, String)>,
+    /// Whether each key alone is to blame (else it is some of them together).
+    pub alone: bool,
+}
+
+impl std::fmt::Display for Culprits {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let keys: Vec<String> = self
+            .keys
+            .iter()
+            .map(|(k, v)| format!("`{k}` = {v}"))
+            .collect();
+        let some = if self.alone { "" } else { "some of " };
+        write!(f, "{}: {some}{}", self.path.display(), keys.join(", "))
+    }
+}
+
+/// A failure of a step that uses the configuration (a design, the gains' report), with the
+/// keys it is due to when the configuration came from a file.
+#[derive(Debug, Error)]
+#[error("{}{source}", culprits.as_ref().map(|c| format!("{c}: ")).unwrap_or_default())]
+pub struct Blamed<E: std::error::Error + 'static> {
+    pub culprits: Option<Culprits>,
+    pub source: E,
 }
 
 impl Default for Config {
@@ -109,6 +158,52 @@ impl Config {
             params,
             disturbance,
             controller,
+            source: None,
+        })
+    }
+
+    /// `err`, a failure of `works` for this configuration, with the keys it is due to.
+    pub fn blame<E: std::error::Error + 'static>(
+        &self,
+        err: E,
+        works: impl Fn(&Config) -> bool,
+    ) -> Blamed<E> {
+        Blamed {
+            culprits: self.culprits(works),
+            source: err,
+        }
+    }
+
+    /// The keys of the file this configuration was read from that `works` fails for (see
+    /// [`Culprits`]). None for the defaults, or when `works` fails for the defaults too (the
+    /// file is not to blame).
+    pub fn culprits(&self, works: impl Fn(&Config) -> bool) -> Option<Culprits> {
+        let source = self.source.as_ref()?;
+        if !works(&Config::default()) {
+            return None;
+        }
+        let doc: toml::Table = toml::from_str(&source.text).ok()?;
+        let mut written = Vec::new();
+        leaves(&doc, "", &mut written);
+        // A key written at its default changes nothing: not tried (`works` can be slow when
+        // it fails, as an eigenvalue iteration that does not converge).
+        let without = |key: &str| {
+            let mut d = doc.clone();
+            remove(&mut d, key);
+            toml::to_string(&d)
+                .ok()
+                .and_then(|text| Self::parse(&text, &source.path).ok())
+                .is_some_and(|c| c != *self && works(&c))
+        };
+        let alone: Vec<(String, String)> = written
+            .iter()
+            .filter(|(k, _)| without(k))
+            .cloned()
+            .collect();
+        Some(Culprits {
+            path: source.path.clone(),
+            alone: !alone.is_empty(),
+            keys: if alone.is_empty() { written } else { alone },
         })
     }
 
@@ -119,10 +214,15 @@ impl Config {
             key: e.span().and_then(|span| key_at(text, span.start)),
             message: e.to_string().trim_end().to_owned(),
         })?;
-        Self::from_file(file).map_err(|source| ConfigLoadError::Invalid {
+        let mut config = Self::from_file(file).map_err(|source| ConfigLoadError::Invalid {
             path: path.to_owned(),
             source,
-        })
+        })?;
+        config.source = Some(Source {
+            path: path.to_owned(),
+            text: text.to_owned(),
+        });
+        Ok(config)
     }
 
     /// Reads `path`, or the defaults when `None`.
@@ -142,6 +242,49 @@ impl Config {
         }
         let text = std::fs::read_to_string(path).map_err(io)?;
         Self::parse(&text, path)
+    }
+}
+
+/// Every key of `table` that holds a value (not a table), dotted (`dlqr.z.q`), with its value as
+/// TOML writes it.
+fn leaves(table: &toml::Table, prefix: &str, out: &mut Vec<(String, String)>) {
+    for (k, v) in table {
+        let path = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            toml::Value::Table(t) => leaves(t, &path, out),
+            other => out.push((path, shown(other))),
+        }
+    }
+}
+
+/// A value as the user would write it: floats in Rust's shortest form (`1e300`, not the 301
+/// digits TOML's writer spells out).
+fn shown(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Float(f) => format!("{f:?}"),
+        toml::Value::Array(items) => {
+            let items: Vec<String> = items.iter().map(shown).collect();
+            format!("[{}]", items.join(", "))
+        }
+        other => other.to_string(),
+    }
+}
+
+/// `table` less the key at the dotted `path`.
+fn remove(table: &mut toml::Table, path: &str) {
+    match path.split_once('.') {
+        Some((head, rest)) => {
+            if let Some(toml::Value::Table(t)) = table.get_mut(head) {
+                remove(t, rest);
+            }
+        }
+        None => {
+            table.remove(path);
+        }
     }
 }
 
@@ -192,6 +335,32 @@ mod tests {
 
     fn parse(text: &str) -> Result<Config, String> {
         Config::parse(text, Path::new("test.toml")).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn a_failed_design_is_blamed_on_the_key_written_not_on_those_at_their_defaults() {
+        use hil_controller::{Design, LawKind};
+        let works = |c: &Config| Design::new(LawKind::Lqr, &c.params, &c.controller).is_ok();
+        let c = Config::parse(
+            "[plant]\nm = 1.0\nix = 1e300\n[lqr]\nr = [0.1, 10.0, 100.0, 10.0]\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        assert!(!works(&c));
+        let culprits = c.culprits(works).unwrap();
+        assert_eq!(culprits.keys, [("plant.ix".to_owned(), "1e300".to_owned())]);
+        assert!(culprits.alone);
+        assert_eq!(culprits.to_string(), "x.toml: `plant.ix` = 1e300");
+        // Two keys each enough for the failure: neither is alone to blame, both are named.
+        let c = Config::parse("[plant]\nix = 1e300\niy = 1e300\n", Path::new("y.toml")).unwrap();
+        let culprits = c.culprits(works).unwrap();
+        assert!(!culprits.alone);
+        assert_eq!(
+            culprits.to_string(),
+            "y.toml: some of `plant.ix` = 1e300, `plant.iy` = 1e300"
+        );
+        // The defaults are to blame for nothing.
+        assert!(Config::default().culprits(works).is_none());
     }
 
     #[test]

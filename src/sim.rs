@@ -10,7 +10,7 @@ use thiserror::Error;
 
 pub use hil_common::timing::{Timing, TimingError};
 
-use crate::config::Config;
+use crate::config::{Config, Culprits};
 use hil_common::flight_stats::FlightStats;
 use hil_common::runlog::RunRow;
 
@@ -25,14 +25,20 @@ pub struct Flight {
 
 #[derive(Debug, Error)]
 pub enum SimError {
-    #[error("cannot design the {law} law: {source}")]
-    Design { law: LawKind, source: DesignError },
+    /// `culprits`: the keys of the configuration file the failure is due to.
+    #[error("{}cannot design the {law} law: {source}", culprits.as_ref().map(|c| format!("{c}: ")).unwrap_or_default())]
+    Design {
+        law: LawKind,
+        culprits: Option<Culprits>,
+        source: DesignError,
+    },
     #[error(transparent)]
     Plant(#[from] PlantError),
 }
 
 impl Flight {
-    /// The controller of this flight, designed from the nominal parameters.
+    /// The controller of this flight, designed from the nominal parameters; a failure names
+    /// the keys of the configuration file it is due to.
     pub fn controller(&self) -> Result<Controller, SimError> {
         Controller::new(
             self.law,
@@ -42,6 +48,9 @@ impl Flight {
         )
         .map_err(|source| SimError::Design {
             law: self.law,
+            culprits: self.config.culprits(|c| {
+                hil_controller::Design::new(self.law, &c.params, &c.controller).is_ok()
+            }),
             source,
         })
     }

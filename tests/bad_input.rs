@@ -32,8 +32,10 @@ enum Expect {
     Accepted,
     /// Valid input to a process that waits for a peer that never comes: anything but a refusal.
     NotRefused,
-    /// A finite but extreme value: flown (exit 0) or refused (exit 2), never a panic or exit 1.
-    FlownOrRefused,
+    /// A finite but extreme value: flown (exit 0) or refused (exit 2) with a message that names
+    /// every one of these (the key the user wrote, not one derived from it); never a panic or
+    /// exit 1.
+    FlownOrRefused(Vec<String>),
 }
 
 struct Case {
@@ -133,10 +135,15 @@ fn judge(case: &Case, o: &Outcome) -> Result<(), String> {
         }
         Expect::Accepted if o.code != Some(0) => fail(format!("exit {:?}, expected 0", o.code)),
         Expect::NotRefused if o.code == Some(2) => fail("valid input refused".into()),
-        Expect::FlownOrRefused if !matches!(o.code, Some(0 | 2)) => fail(format!(
+        Expect::FlownOrRefused(_) if !matches!(o.code, Some(0 | 2)) => fail(format!(
             "exit {:?}, expected 0 (flown) or 2 (refused)",
             o.code
         )),
+        Expect::FlownOrRefused(names)
+            if o.code == Some(2) && !names.iter().all(|n| err.contains(n.as_str())) =>
+        {
+            fail(format!("refused, but the message does not name {names:?}"))
+        }
         _ => Ok(()),
     }
 }
@@ -261,6 +268,16 @@ fn law_for(path: &str) -> &'static str {
         "fl"
     } else {
         "lqr"
+    }
+}
+
+/// The laws an extreme value is flown with: the plant's and the disturbance's keys reach every
+/// design, a law's weights only their own.
+fn extreme_laws(path: &str) -> Vec<&'static str> {
+    if path.starts_with("plant") || path.starts_with("disturbance") {
+        vec!["lqr", "dlqr", "fl"]
+    } else {
+        vec![law_for(path)]
     }
 }
 
@@ -428,24 +445,32 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
 
     let mut n = 0;
     let mut cases = Vec::new();
+    // `hil sim`; and `hil gains` too for an extreme value (its report computes more from the
+    // design: the poles).
     let mut case = |kind: &'static str, what: String, doc: &Table, law: &str, expect: Expect| {
         n += 1;
         let file = fx.path(&format!("c{n}.toml"));
         std::fs::write(&file, toml::to_string(doc).unwrap()).unwrap();
-        let args = [
-            "sim",
-            "--config",
-            &file,
-            "--law",
-            law,
-            "--duration",
-            "0.01",
-            "--json",
-        ];
+        let sim = ["sim", "--config", &file, "--law", law];
+        let sim = [&sim[..], &["--duration", "0.01", "--json"]].concat();
+        let mut commands = vec![sim];
+        if let Expect::FlownOrRefused(names) = &expect {
+            let gains = vec!["gains", "--config", &file, "--law", law, "--json"];
+            commands.push(gains);
+            for args in &commands[1..] {
+                cases.push(Case {
+                    kind,
+                    what: what.clone(),
+                    args: args.iter().map(|s| s.to_string()).collect(),
+                    expect: Expect::FlownOrRefused(names.clone()),
+                    _domain: None,
+                });
+            }
+        }
         cases.push(Case {
             kind,
             what,
-            args: args.map(String::from).to_vec(),
+            args: commands[0].iter().map(|s| s.to_string()).collect(),
             expect,
             _domain: None,
         });
@@ -522,13 +547,15 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                     let v = arr(v);
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
-                    case(
-                        "config: extreme (robustness)",
-                        what,
-                        &doc,
-                        law,
-                        Expect::FlownOrRefused,
-                    );
+                    for law in extreme_laws(path) {
+                        case(
+                            "config: extreme (robustness)",
+                            what.clone(),
+                            &doc,
+                            law,
+                            Expect::FlownOrRefused(vec![format!("`{path}`")]),
+                        );
+                    }
                 }
             }
             (Value::String(_), Accepts::OneOf(allowed)) => {
@@ -551,13 +578,15 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                     let v = Value::Float(x);
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
-                    case(
-                        "config: extreme (robustness)",
-                        what,
-                        &doc,
-                        law,
-                        Expect::FlownOrRefused,
-                    );
+                    for law in extreme_laws(path) {
+                        case(
+                            "config: extreme (robustness)",
+                            what.clone(),
+                            &doc,
+                            law,
+                            Expect::FlownOrRefused(vec![format!("`{path}`")]),
+                        );
+                    }
                 }
             }
         }

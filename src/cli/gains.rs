@@ -10,7 +10,7 @@ use hil_controller::{Design, LawKind};
 use hil_plant::state::STATE_NAMES;
 
 use super::flight_args::LawArg;
-use super::{Failure, input, runtime};
+use super::{Failure, input};
 
 /// Design a law and print its gains, the closed-loop eigenvalues of the hover linearization and
 /// the Riccati residual.
@@ -30,8 +30,12 @@ pub struct GainsArgs {
 pub fn run(args: GainsArgs) -> Result<(), Failure> {
     let config = Config::load(args.config.as_deref()).map_err(input)?;
     let kind: LawKind = args.law.into();
-    let design = Design::new(kind, &config.params, &config.controller).map_err(input)?;
-    let report = GainsReport::new(kind, &config.params, &design).map_err(runtime)?;
+    // Both steps fail only for extreme values of the file's keys: bad input, named.
+    let report = |c: &Config| {
+        let design = Design::new(kind, &c.params, &c.controller)?;
+        GainsReport::new(kind, &c.params, &design)
+    };
+    let report = report(&config).map_err(|e| input(config.blame(e, |c| report(c).is_ok())))?;
     if args.json {
         super::stdout::json(&report)?;
     } else {
