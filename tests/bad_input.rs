@@ -16,7 +16,7 @@ use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use common::{Domain, HIL};
+use common::{Domain, HIL, in_default_folder, in_shm, test_prefixes};
 use toml::{Table, Value};
 
 /// The longest any one invocation may take before it is killed (and the case failed).
@@ -32,8 +32,10 @@ enum Expect {
     Accepted,
     /// Valid input to a process that waits for a peer that never comes: anything but a refusal.
     NotRefused,
-    /// A finite but extreme value: flown (exit 0) or refused (exit 2), never a panic or exit 1.
-    FlownOrRefused,
+    /// A finite but extreme value: flown (exit 0) or refused (exit 2) with a message that names
+    /// every one of these (the key the user wrote, not one derived from it); never a panic or
+    /// exit 1.
+    FlownOrRefused(Vec<String>),
 }
 
 struct Case {
@@ -133,10 +135,15 @@ fn judge(case: &Case, o: &Outcome) -> Result<(), String> {
         }
         Expect::Accepted if o.code != Some(0) => fail(format!("exit {:?}, expected 0", o.code)),
         Expect::NotRefused if o.code == Some(2) => fail("valid input refused".into()),
-        Expect::FlownOrRefused if !matches!(o.code, Some(0 | 2)) => fail(format!(
+        Expect::FlownOrRefused(_) if !matches!(o.code, Some(0 | 2)) => fail(format!(
             "exit {:?}, expected 0 (flown) or 2 (refused)",
             o.code
         )),
+        Expect::FlownOrRefused(names)
+            if o.code == Some(2) && !names.iter().all(|n| err.contains(n.as_str())) =>
+        {
+            fail(format!("refused, but the message does not name {names:?}"))
+        }
         _ => Ok(()),
     }
 }
@@ -261,6 +268,16 @@ fn law_for(path: &str) -> &'static str {
         "fl"
     } else {
         "lqr"
+    }
+}
+
+/// The laws an extreme value is flown with: the plant's and the disturbance's keys reach every
+/// design, a law's weights only their own.
+fn extreme_laws(path: &str) -> Vec<&'static str> {
+    if path.starts_with("plant") || path.starts_with("disturbance") {
+        vec!["lqr", "dlqr", "fl"]
+    } else {
+        vec![law_for(path)]
     }
 }
 
@@ -428,24 +445,32 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
 
     let mut n = 0;
     let mut cases = Vec::new();
+    // `hil sim`; and `hil gains` too for an extreme value (its report computes more from the
+    // design: the poles).
     let mut case = |kind: &'static str, what: String, doc: &Table, law: &str, expect: Expect| {
         n += 1;
         let file = fx.path(&format!("c{n}.toml"));
         std::fs::write(&file, toml::to_string(doc).unwrap()).unwrap();
-        let args = [
-            "sim",
-            "--config",
-            &file,
-            "--law",
-            law,
-            "--duration",
-            "0.01",
-            "--json",
-        ];
+        let sim = ["sim", "--config", &file, "--law", law];
+        let sim = [&sim[..], &["--duration", "0.01", "--json"]].concat();
+        let mut commands = vec![sim];
+        if let Expect::FlownOrRefused(names) = &expect {
+            let gains = vec!["gains", "--config", &file, "--law", law, "--json"];
+            commands.push(gains);
+            for args in &commands[1..] {
+                cases.push(Case {
+                    kind,
+                    what: what.clone(),
+                    args: args.iter().map(|s| s.to_string()).collect(),
+                    expect: Expect::FlownOrRefused(names.clone()),
+                    _domain: None,
+                });
+            }
+        }
         cases.push(Case {
             kind,
             what,
-            args: args.map(String::from).to_vec(),
+            args: commands[0].iter().map(|s| s.to_string()).collect(),
             expect,
             _domain: None,
         });
@@ -522,13 +547,15 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                     let v = arr(v);
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
-                    case(
-                        "config: extreme (robustness)",
-                        what,
-                        &doc,
-                        law,
-                        Expect::FlownOrRefused,
-                    );
+                    for law in extreme_laws(path) {
+                        case(
+                            "config: extreme (robustness)",
+                            what.clone(),
+                            &doc,
+                            law,
+                            Expect::FlownOrRefused(vec![format!("`{path}`")]),
+                        );
+                    }
                 }
             }
             (Value::String(_), Accepts::OneOf(allowed)) => {
@@ -551,13 +578,15 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                     let v = Value::Float(x);
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
-                    case(
-                        "config: extreme (robustness)",
-                        what,
-                        &doc,
-                        law,
-                        Expect::FlownOrRefused,
-                    );
+                    for law in extreme_laws(path) {
+                        case(
+                            "config: extreme (robustness)",
+                            what.clone(),
+                            &doc,
+                            law,
+                            Expect::FlownOrRefused(vec![format!("`{path}`")]),
+                        );
+                    }
                 }
             }
         }
@@ -739,7 +768,7 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--duration" | "--peer-timeout" | "--cmd-timeout" | "--state-timeout", "S") => Seconds,
         ("--plant-rate" | "--control-rate" | "--rate", "HZ") => Rate,
         ("--decimate", "N") => Count,
-        ("--rt-priority", "N") => RtPriority,
+        ("--rt-priority", "N" | "auto|off|N") => RtPriority,
         ("--cpu-dma-latency", "US") => Micros,
         ("--cpu", "N") => Cpu,
         ("--udp-port", "PORT") => Port,
@@ -761,6 +790,7 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--link", "URL") => Link,
         ("--config", "FILE.toml") => InputFile,
         ("--reference", "paper|paper-step|FILE.csv") => Reference,
+        ("--events", "FILE.jsonl") => OutputFile,
         ("--out", "FILE.csv" | "FILE.png") | ("--plot", "FILE.png") | ("--json", "FILE") => {
             OutputFile
         }
@@ -822,7 +852,7 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
         Kind::RtPriority => [
             v(
                 "option: wrong type",
-                &[&not_a_number[..], &["1.5"]].concat(),
+                &[&not_a_number[..], &["1.5", "Auto", "on", "autox"]].concat(),
             ),
             v("option: out of range", &["0", "100", "-1", "99999999999"]),
         ]
@@ -1049,6 +1079,7 @@ fn base_args(sub: &str, fx: &Fixture) -> Option<Base> {
             v
         }),
         "plant" | "controller" => (vec![], peer()),
+        "clean" => (vec![], vec![("--json", String::new())]),
         "bridge" => (vec![], {
             let mut v = peer();
             v.push(("--link", s("udp://127.0.0.1:9")));
@@ -1134,6 +1165,13 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
     let mut option_count = 0;
     let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     let mut tested = Vec::new();
+    // Every option of any subcommand: one that a subcommand does not list is refused by it (the
+    // bridge has no `--transport`, the vehicle no `--iox2-prefix`), not taken and ignored.
+    let every_option: BTreeMap<String, Option<String>> = subcommands()
+        .iter()
+        .filter(|s| !EXEMPT_SUBCOMMANDS.iter().any(|(e, _)| e == s))
+        .flat_map(|s| options_of(s))
+        .collect();
     for sub in subcommands() {
         let sub = sub.as_str();
         if let Some((_, why)) = EXEMPT_SUBCOMMANDS.iter().find(|(s, _)| *s == sub) {
@@ -1149,7 +1187,7 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
         let (args, domain) = invocation(sub, &fx, &options, None, &[]);
         // The base itself is valid: what follows is refused for the one bad value alone.
         let expect = match sub {
-            "sim" | "gains" | "plot" | "run" => Expect::Accepted,
+            "sim" | "gains" | "plot" | "run" | "clean" => Expect::Accepted,
             _ => Expect::NotRefused,
         };
         if sub != "bench" {
@@ -1176,6 +1214,23 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
                 what: extra.join(" "),
                 args,
                 expect: Expect::Refused(vec![what.to_owned()]),
+                _domain: domain,
+            });
+        }
+        for (name, placeholder) in &every_option {
+            if options.iter().any(|(n, _)| n == name) {
+                continue;
+            }
+            let mut extra = vec![name.clone()];
+            if placeholder.is_some() {
+                extra.push("1".into());
+            }
+            let (args, domain) = invocation(sub, &fx, &options, None, &extra);
+            cases.push(Case {
+                kind: "option: another subcommand's",
+                what: extra.join(" "),
+                args,
+                expect: Expect::Refused(vec![name.clone()]),
                 _domain: domain,
             });
         }
@@ -1272,4 +1327,10 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
         println!("  {e}");
     }
     run_all("options", fx.dir.path(), cases);
+    // Every invocation had a domain of its own, folder included (`hil bench` too): none left
+    // anything in iceoryx2's default folder, a refused or killed one neither.
+    let stray = in_default_folder(&test_prefixes());
+    assert!(stray.is_empty(), "left in the default folder: {stray:#?}");
+    let stray = in_shm(&test_prefixes());
+    assert!(stray.is_empty(), "left in /dev/shm: {stray:#?}");
 }

@@ -312,7 +312,19 @@ fn plot_draws_a_png_from_a_run_log_and_sim_plot_does_too() {
 
 #[test]
 fn every_subcommand_help_has_an_example() {
-    for sub in ["sim", "gains", "plot"] {
+    let top = stdout(&hil(&["--help"]));
+    let subs: Vec<&str> = top
+        .split("Commands:")
+        .nth(1)
+        .expect("hil --help lists its commands")
+        .lines()
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|s| *s != "help")
+        .collect();
+    assert!(subs.contains(&"clean"), "{top}");
+    for sub in subs {
         let o = hil(&[sub, "--help"]);
         assert!(o.status.success());
         assert!(stdout(&o).contains("hil "), "{sub} --help has no example");
@@ -320,5 +332,94 @@ fn every_subcommand_help_has_an_example() {
             stdout(&o).contains("Example"),
             "{sub} --help has no example"
         );
+    }
+}
+
+/// `hil ARGS` with its stdout a pipe: closed before it writes (`closed_first`), or after one
+/// byte was read (`| head -c 1`); its exit status and stderr.
+fn with_stdout_closed(args: &[&str], closed_first: bool) -> (std::process::ExitStatus, String) {
+    use std::io::Read;
+    let (mut reader, writer) = std::io::pipe().unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_hil"));
+    cmd.args(args)
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped());
+    if closed_first {
+        drop(reader);
+        let o = cmd.output().unwrap();
+        return (o.status, stderr(&o));
+    }
+    let mut child = cmd.spawn().unwrap();
+    // The parent's copy of the write end went into `cmd`: drop it, or the pipe never closes.
+    drop(cmd);
+    let mut one = [0u8; 1];
+    reader.read_exact(&mut one).unwrap();
+    drop(reader);
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    (child.wait().unwrap(), err)
+}
+
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    for args in [
+        &["sim", "--json", "--duration", "1"][..],
+        &["sim", "--duration", "1"],
+        &["gains", "--law", "lqr", "--json"],
+        &["gains", "--law", "fl"],
+    ] {
+        for closed_first in [true, false] {
+            let (status, err) = with_stdout_closed(args, closed_first);
+            assert!(
+                !err.contains("panicked") && err.trim().is_empty(),
+                "hil {args:?} (stdout closed first: {closed_first}) said: {err}"
+            );
+            assert!(
+                status.success(),
+                "hil {args:?} (stdout closed first: {closed_first}): {status}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_bridge_and_the_vehicle_refuse_the_options_they_do_not_use() {
+    let bridge = [
+        "bridge",
+        "--link",
+        "udp://127.0.0.1:9",
+        "--peer-timeout",
+        "0.2",
+    ];
+    let vehicle = [
+        "vehicle",
+        "--link",
+        "udp-listen://127.0.0.1:0",
+        "--peer-timeout",
+        "0.2",
+    ];
+    // The bridge speaks its own wire: no transport of the plant's.
+    for extra in [
+        &["--transport", "udp"][..],
+        &["--udp-port", "1"],
+        &["--uds-dir", "/tmp"],
+    ] {
+        refused(&[&bridge[..], extra].concat(), &[extra[0]]);
+    }
+    // The vehicle speaks no iceoryx2 at all.
+    for extra in [
+        &["--transport", "udp"][..],
+        &["--udp-port", "1"],
+        &["--uds-dir", "/tmp"],
+        &["--run-id", "x"],
+        &["--iox2-prefix", "x"],
+        &["--iox2-root", "/tmp/x/"],
+    ] {
+        refused(&[&vehicle[..], extra].concat(), &[extra[0]]);
     }
 }

@@ -95,6 +95,11 @@ fn supervise(
             std::thread::sleep(Duration::from_millis(5));
         }
     }
+    // The others are stopped as on a signal (SIGTERM, then SIGKILL after 5 s), so that they
+    // leave their domain clean: a process killed outright leaves its iceoryx2 files.
+    for &id in ids {
+        sup.stop(id, Duration::ZERO);
+    }
     let finished: Vec<Finished> = ids.iter().map(|&id| sup.finish(id)).collect();
     if let Some((role, message)) = failed {
         return Err(BenchError::Case {

@@ -15,7 +15,7 @@ use hil_common::sync::SyncMode;
 use hil_plant::node::LogOptions;
 
 use super::flight_args::FlightArgs;
-use super::process_args::{EventsArgs, RunArgs};
+use super::process_args::{DomainArgs, EventsArgs, LoopArgs};
 use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -89,7 +89,10 @@ pub struct BridgeArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
     #[command(flatten)]
-    pub run: RunArgs,
+    pub domain: DomainArgs,
+    // The bridge speaks its own wire (`--link`), so it has no `--transport`.
+    #[command(flatten)]
+    pub pace: LoopArgs,
     #[command(flatten)]
     pub wire: WireArgs,
     #[command(flatten)]
@@ -112,21 +115,21 @@ pub struct BridgeArgs {
 /// Runs the bridge; how its run ended.
 pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
     let flight = args.flight.flight()?;
-    args.run.ipc().config().map_err(input)?;
-    let sync: SyncMode = args.run.sync.into();
+    args.domain.ipc().config().map_err(input)?;
+    let sync: SyncMode = args.pace.sync.into();
     let control_rate = flight.timing.control_rate_hz;
     let cmd_timeout = args.cmd_timeout.unwrap_or(match sync {
         SyncMode::Lockstep => Duration::from_millis(100),
         _ => hil_common::sync::default_lost_timeout(flight.timing.control_period_ns()),
     });
     let opts = BridgeOptions {
-        topics: args.run.topics(),
-        ipc: args.run.ipc(),
+        topics: args.domain.topics(),
+        ipc: args.domain.ipc(),
         link: args.wire.link.clone(),
         bind: args.wire.bind,
         protocol: args.wire.protocol.into(),
         sync,
-        wait: args.run.wait.into(),
+        wait: args.pace.wait.into(),
         control_rate_hz: control_rate,
         omega_max: flight.config.params.omega_max,
         cmd_timeout,
@@ -134,8 +137,8 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
         peer_sysid: args.peer_sysid,
         origin: args.wire.origin,
         duration_s: Some(flight.timing.duration_s),
-        peer_timeout: args.run.peer_timeout(),
-        export_histograms: args.run.histograms,
+        peer_timeout: args.pace.peer_timeout(),
+        export_histograms: args.pace.histograms,
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = node::run(&opts, &shutdown).map_err(|e| match e {
@@ -144,7 +147,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
     })?;
     let text = serde_json::to_string_pretty(&report).map_err(runtime)?;
     if args.json {
-        println!("{text}");
+        super::stdout::println(&text)?;
     } else {
         eprintln!("{text}");
     }
@@ -161,8 +164,9 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
 pub struct VehicleArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
+    // The vehicle speaks no iceoryx2: no run id, no domain, no transport.
     #[command(flatten)]
-    pub run: RunArgs,
+    pub pace: LoopArgs,
     #[command(flatten)]
     pub wire: WireArgs,
     #[command(flatten)]
@@ -183,18 +187,15 @@ pub struct VehicleArgs {
 /// Runs the vehicle; how its run ended.
 pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
     let flight = args.flight.flight()?;
-    // The vehicle has no iceoryx2 topics, but takes the same options as its peers: refuse the
-    // same bad ones.
-    args.run.ipc().config().map_err(input)?;
     let opts = VehicleOptions {
         link: args.wire.link.clone(),
         bind: args.wire.bind,
         protocol: args.wire.protocol.into(),
-        sync: args.run.sync.into(),
-        wait: args.run.wait.into(),
+        sync: args.pace.sync.into(),
+        wait: args.pace.wait.into(),
         params: flight.config.params,
         disturbance: flight.config.disturbance,
-        ground: args.run.sync != super::process_args::SyncArg::Lockstep,
+        ground: args.pace.sync != super::process_args::SyncArg::Lockstep,
         reference: flight.reference,
         timing: flight.timing,
         law: flight.law.to_string(),
@@ -204,8 +205,8 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
             path,
             decimate: args.decimate,
         }),
-        peer_timeout: args.run.peer_timeout(),
-        export_histograms: args.run.histograms,
+        peer_timeout: args.pace.peer_timeout(),
+        export_histograms: args.pace.histograms,
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {
@@ -213,15 +214,12 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
         other => runtime(other),
     })?;
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).map_err(runtime)?
-        );
+        super::stdout::json(&report)?;
     } else {
-        print!(
-            "{}",
-            super::sim::summary_table_titled("hil vehicle", &report.summary)
-        );
+        super::stdout::print(&super::sim::summary_table_titled(
+            "hil vehicle",
+            &report.summary,
+        ))?;
     }
     Ok(report.ended.to_owned())
 }

@@ -52,7 +52,7 @@ pub fn options(
 ) -> Result<(hil_controller::Controller, ControllerNodeOptions), Failure> {
     let flight = args.flight.flight()?;
     let controller = flight.controller().map_err(input)?;
-    let wait = args.run.wait.into();
+    let wait = args.run.pace.wait.into();
     let state_timeout = match args.state_timeout {
         Some(s) => Duration::from_secs_f64(s),
         None => default_state_timeout(&flight.timing),
@@ -61,16 +61,16 @@ pub fn options(
         topics: args.run.topics(),
         ipc: args.run.ipc(),
         transport: args.run.transport(),
-        sync: args.run.sync.into(),
+        sync: args.run.pace.sync.into(),
         wait,
         rt: args.rt.request(
             wait,
-            args.run.sync != super::process_args::SyncArg::Lockstep,
+            args.run.pace.sync != super::process_args::SyncArg::Lockstep,
         ),
         timing: flight.timing,
         state_timeout,
-        peer_timeout: args.run.peer_timeout(),
-        export_histograms: args.run.histograms,
+        peer_timeout: args.run.pace.peer_timeout(),
+        export_histograms: args.run.pace.histograms,
         log: args.out.clone().map(|path| LogOptions {
             path,
             decimate: args.decimate,
@@ -87,9 +87,9 @@ pub fn run(args: ControllerArgs) -> Result<String, Failure> {
     let report = node::run(&controller, &opts, &shutdown).map_err(runtime)?;
     if args.json {
         let v = controller_json(controller.kind().name(), &report);
-        println!("{}", serde_json::to_string_pretty(&v).map_err(runtime)?);
+        super::stdout::json(&v)?;
     } else {
-        print!("{}", loop_table(&[("controller", &report.process)]));
+        super::stdout::print(&loop_table(&[("controller", &report.process)]))?;
     }
     Ok(report.process.ended)
 }

@@ -2,6 +2,7 @@
 
 mod bench;
 mod bridge;
+mod clean;
 mod controller;
 mod exe;
 mod flight_args;
@@ -13,6 +14,7 @@ mod report;
 mod run;
 mod sim;
 mod soak;
+mod stdout;
 
 use std::process::ExitCode;
 
@@ -38,6 +40,7 @@ enum Command {
     Gains(gains::GainsArgs),
     Plot(plot::PlotArgs),
     Soak(soak::SoakArgs),
+    Clean(clean::CleanArgs),
 }
 
 pub fn run(cli: Cli) -> Result<(), Failure> {
@@ -58,6 +61,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Gains(args) => gains::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Soak(args) => soak::run(args),
+        Command::Clean(args) => clean::run(args),
     }
 }
 

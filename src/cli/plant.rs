@@ -66,13 +66,13 @@ const LOCKSTEP_CMD_TIMEOUT: Duration = Duration::from_secs(2);
 
 pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
     let flight = args.flight.flight()?;
-    let sync: SyncMode = args.run.sync.into();
+    let sync: SyncMode = args.run.pace.sync.into();
     let cmd_timeout = match args.cmd_timeout {
         Some(s) => Duration::from_secs_f64(s),
         None if sync == SyncMode::Lockstep => LOCKSTEP_CMD_TIMEOUT,
         None => hil_common::sync::default_lost_timeout(flight.timing.control_period_ns()),
     };
-    let wait = args.run.wait.into();
+    let wait = args.run.pace.wait.into();
     Ok(PlantNodeOptions {
         topics: args.run.topics(),
         ipc: args.run.ipc(),
@@ -94,8 +94,8 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
             FailsafeArg::Hold => FailsafeMode::Hold,
             FailsafeArg::Zero => FailsafeMode::Zero,
         },
-        peer_timeout: args.run.peer_timeout(),
-        export_histograms: args.run.histograms,
+        peer_timeout: args.run.pace.peer_timeout(),
+        export_histograms: args.run.pace.histograms,
         log: args.out.clone().map(|path| LogOptions {
             path,
             decimate: args.decimate,
@@ -110,13 +110,13 @@ pub fn run(args: PlantArgs) -> Result<String, Failure> {
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = node::run(&opts, &shutdown).map_err(runtime)?;
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&plant_json(&report)).map_err(runtime)?
-        );
+        super::stdout::json(&plant_json(&report))?;
     } else {
-        print!("{}", summary_table_titled("hil plant", &report.summary));
-        print!("{}", loop_table(&[("plant", &report.process)]));
+        super::stdout::print(&format!(
+            "{}{}",
+            summary_table_titled("hil plant", &report.summary),
+            loop_table(&[("plant", &report.process)])
+        ))?;
     }
     Ok(report.process.ended)
 }

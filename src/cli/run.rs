@@ -168,7 +168,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     bar.set_message(format!(
         "{} {}",
         super::flight_args::law_name(args.flight.law),
-        args.run.sync_name()
+        args.run.pace.sync_name()
     ));
 
     let mut sup = Supervisor::new();
@@ -181,11 +181,11 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     // Watches the State topic for the progress bar; a third reader the loops never wait for.
     // Not flat out: a flight of a fraction of a second needs no bar, and every extra reader
     // costs the publisher a little on each sample.
-    let flat_out = args.run.sync == super::process_args::SyncArg::Lockstep && !args.realtime;
+    let flat_out = args.run.pace.sync == super::process_args::SyncArg::Lockstep && !args.realtime;
     let observer = if flat_out {
         None
     } else {
-        open_node(&format!("hil-run-{}", args.run.run_id), &config)
+        open_node(&format!("hil-run-{}", args.run.domain.run_id), &config)
             .and_then(|node| {
                 let topics = args.run.topics();
                 Inbox::<StateMsg>::open(&node, &topics.state(), &topics.state_event())
@@ -229,7 +229,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
             (Some(_), Some(_)) => break None,
             // The plant is done: the controller follows on the end of run (or its peer timeout).
             (Some(_), None) => {
-                sup.stop(ctl, args.run.peer_timeout() + Duration::from_secs(1));
+                sup.stop(ctl, args.run.pace.peer_timeout() + Duration::from_secs(1));
                 if let Some(s) = sup.status(ctl)
                     && !s.success()
                 {
@@ -275,7 +275,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
             "{} · {} · two processes, {} · plant {} Hz / control {} Hz",
             super::flight_args::law_name(args.flight.law),
             flight.reference.name(),
-            args.run.sync_name(),
+            args.run.pace.sync_name(),
             flight.timing.plant_rate_hz,
             flight.timing.control_rate_hz
         );
@@ -285,19 +285,19 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
         let _ = std::fs::remove_file(t);
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&pv).map_err(runtime)?);
+        super::stdout::json(&pv)?;
     } else {
         let summary: FlightSummary = serde_json::from_value(pv.clone())
             .context("the plant's report is not a flight summary")
             .map_err(runtime)?;
-        print!("{}", summary_table_titled("hil run", &summary));
-        print!(
-            "{}",
+        super::stdout::print(&format!(
+            "{}{}",
+            summary_table_titled("hil run", &summary),
             loop_table_json(&[
                 ("plant", pv["processes"]["plant"].clone()),
                 ("controller", cv["processes"]["controller"].clone())
             ])
-        );
+        ))?;
     }
     if interrupted {
         return Err(runtime(anyhow!(
