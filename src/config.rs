@@ -1,7 +1,7 @@
 //! The configuration file (`--config FILE.toml`): every table and key is optional.
 //!
 //! ```toml
-//! [plant]            # Table I; any of m, ix, iy, iz, b, d, l, g, j_tp, omega_max
+//! [plant]            # Table I; any of m, ix, iy, iz, b, d, l, g, j_tp, omega_max, ground
 //! m = 1.0
 //!
 //! [disturbance]      # what the controller does not know
@@ -55,6 +55,8 @@ pub struct ConfigFile {
 #[derive(Debug, Clone)]
 pub struct Config {
     pub params: Params,
+    /// `plant.ground`, if the file sets it; else the command decides.
+    pub ground: Option<bool>,
     pub disturbance: Disturbance,
     pub controller: ControllerConfig,
     /// The file it was read from, to name the keys a later failure is due to.
@@ -64,8 +66,13 @@ pub struct Config {
 /// The same configuration, wherever it was read from.
 impl PartialEq for Config {
     fn eq(&self, other: &Self) -> bool {
-        (self.params, self.disturbance, &self.controller)
-            == (other.params, other.disturbance, &other.controller)
+        (self.params, self.ground, self.disturbance, &self.controller)
+            == (
+                other.params,
+                other.ground,
+                other.disturbance,
+                &other.controller,
+            )
     }
 }
 
@@ -156,6 +163,7 @@ impl Config {
         controller.validate()?;
         Ok(Self {
             params,
+            ground: file.plant.ground,
             disturbance,
             controller,
             source: None,
@@ -371,6 +379,19 @@ mod tests {
     }
 
     #[test]
+    fn the_ground_is_left_to_each_command_unless_the_file_says() {
+        assert_eq!(parse("").unwrap().ground, None);
+        assert_eq!(
+            parse("[plant]\nground = true\n").unwrap().ground,
+            Some(true)
+        );
+        assert_eq!(
+            parse("[plant]\nground = false\n").unwrap().ground,
+            Some(false)
+        );
+    }
+
+    #[test]
     fn keys_override_table_one() {
         let c = parse("[plant]\nm = 1.5\nj_tp = 6e-5\n[disturbance]\nmass_scale = 1.1\n").unwrap();
         assert_eq!(c.params.m, 1.5);
@@ -389,6 +410,8 @@ mod tests {
             ("[bogus]\n", "`bogus`"),
             ("plant = 3\n", "`plant`"),
             ("[fl]\ndesign = 3\n", "`fl.design`"),
+            ("[plant]\nground = 1\n", "`plant.ground`"),
+            ("[plant]\nground = \"yes\"\n", "`plant.ground`"),
             (
                 "[disturbance]\nforce = [1.0, 0, 0, 0]\n",
                 "`disturbance.force`",

@@ -63,8 +63,9 @@ impl Flight {
             dt: self.timing.dt(),
             initial,
             disturbance: self.config.disturbance,
-            // The paper's free space: `hil sim` reproduces the paper, and lockstep reproduces it.
-            ground: false,
+            // The paper's free space unless the file asks for a floor: `hil sim` reproduces the
+            // paper, and lockstep reproduces `hil sim`.
+            ground: self.config.ground.unwrap_or(false),
         };
         Ok(Plant::new(self.config.params, opts)?)
     }

@@ -267,18 +267,6 @@ fn an_independent_ardupilot_json_backend_flies_with_our_controller_and_every_val
     assert!(err < 0.02, "final error {err} m");
 }
 
-/// Waits until `needle` occurs `n` times in the watched output.
-fn wait_for_count(buf: &std::sync::Mutex<String>, needle: &str, n: usize, limit: Duration) -> bool {
-    let start = std::time::Instant::now();
-    while start.elapsed() < limit {
-        if buf.lock().unwrap().matches(needle).count() >= n {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    false
-}
-
 fn signal(child: &Child, sig: i32) {
     unsafe {
         libc::kill(child.id() as i32, sig);
@@ -370,28 +358,25 @@ fn a_killed_controller_turns_the_motors_off_and_a_restarted_one_rearms_the_bridg
     let mut kids = Children(vec![d.spawn("vehicle", &vargs)]);
     let mut bargs = flight.to_vec();
     bargs.extend(["--link", &to, "--cmd-timeout", "100ms"]);
-    kids.0.push(d.spawn("bridge", &bargs));
-    let bridge_err = watch(&mut kids.0[1]);
+    let (bridge, events) = d.spawn_with_events("bridge", &bargs);
+    kids.0.push(bridge);
     let mut first = d.spawn("controller", &flight);
     std::thread::sleep(Duration::from_secs(3));
     // A machine loaded by the rest of the test suite may stall a live controller past the
     // timeout too: count the failsafes before the kill.
-    let before = bridge_err.lock().unwrap().matches("FAILSAFE").count();
+    let before = events.count("failsafe_entered");
     kill9(&mut first);
     assert!(
-        wait_for_count(&bridge_err, "FAILSAFE", before + 1, Duration::from_secs(10)),
-        "the bridge did not notice the controller's death"
+        events.wait_for_n("failsafe_entered", before + 1, Duration::from_secs(10)),
+        "the bridge did not notice the controller's death: {}",
+        events.dump()
     );
-    let rearms_before = bridge_err.lock().unwrap().matches("re-armed").count();
+    let rearms_before = events.count("rearmed");
     kids.0.push(d.spawn("controller", &flight));
     assert!(
-        wait_for_count(
-            &bridge_err,
-            "re-armed",
-            rearms_before + 1,
-            Duration::from_secs(20)
-        ),
-        "the restarted controller did not re-arm the bridge"
+        events.wait_for_n("rearmed", rearms_before + 1, Duration::from_secs(20)),
+        "the restarted controller did not re-arm the bridge: {}",
+        events.dump()
     );
     let v = json_of(&kids.take(0).wait_with_output().unwrap(), "hil vehicle");
     let b = json_of(&kids.take(1).wait_with_output().unwrap(), "hil bridge");
@@ -481,4 +466,92 @@ fn a_bridge_waiting_for_its_controller_reads_its_wire_and_counts_what_came() {
     );
     assert!(skipped / 7 > garbage / 2, "lost {lost}: {v}");
     assert_eq!(v["states"], 0, "{v}");
+}
+
+#[test]
+fn a_vehicle_killed_and_restarted_mid_flight_flies_again_on_the_controllers_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = Domain::new();
+    let port = free_port();
+    let (first_log, second_log, ctl_log) = (
+        dir.path().join("vehicle-1.csv"),
+        dir.path().join("vehicle-2.csv"),
+        dir.path().join("ctl.csv"),
+    );
+    let flight = ["--law", "lqr", "--sync", "free", "--json"];
+    let (listen, to) = (
+        format!("udp-listen://127.0.0.1:{port}"),
+        format!("udp://127.0.0.1:{port}"),
+    );
+    let vehicle = |log: &Path, duration: &str| {
+        let mut a = flight.to_vec();
+        a.extend(["--duration", duration, "--link", &listen]);
+        a.extend(["--out", log.to_str().unwrap()]);
+        d.spawn_with_events("vehicle", &a)
+    };
+    let (v1, first_events) = vehicle(&first_log, "60");
+    let mut kids = Children(vec![v1]);
+    let mut bargs = flight.to_vec();
+    bargs.extend(["--duration", "60", "--link", &to]);
+    kids.0.push(d.spawn("bridge", &bargs));
+    let mut cargs = flight.to_vec();
+    cargs.extend(["--duration", "60", "--out", ctl_log.to_str().unwrap()]);
+    kids.0.push(d.spawn("controller", &cargs));
+    assert!(first_events.wait_for("armed", Duration::from_secs(20)));
+    std::thread::sleep(Duration::from_secs(2));
+    kill9(&mut kids.0[0]);
+    std::thread::sleep(Duration::from_millis(300));
+    // A new vehicle on the same port: its clock starts at 0 again, the bridge's motors-off
+    // for the dead one carry a later time.
+    let (v2, second_events) = vehicle(&second_log, "6");
+    kids.0[0] = v2;
+    assert!(
+        second_events.wait_for("armed", Duration::from_secs(20)),
+        "the restarted vehicle never armed: {}",
+        second_events.dump()
+    );
+    let v = json_of(
+        &kids.take(0).wait_with_output().unwrap(),
+        "restarted hil vehicle",
+    );
+    assert_eq!(v["ended"], "completed", "{v}");
+    for i in [2, 1] {
+        // SIGINT: the bridge and the controller end as on a user's Ctrl-C, with their logs.
+        signal(&kids.0[i], libc::SIGINT);
+    }
+    json_of(&kids.take(2).wait_with_output().unwrap(), "hil controller");
+    json_of(&kids.take(1).wait_with_output().unwrap(), "hil bridge");
+    // The restarted vehicle flew its whole flight on commands: every rotor speed it applied
+    // after its first second is one the controller sent (to the wire's f32 precision), and it
+    // tracked the reference.
+    let rows = read_file(&second_log).unwrap();
+    let sent: Vec<[f64; 4]> = read_file(&ctl_log).unwrap().iter().map(|r| r.w).collect();
+    let was_sent = |w: &[f64; 4]| {
+        sent.iter()
+            .any(|s| (0..4).all(|k| (s[k] - w[k]).abs() <= 1e-3))
+    };
+    let after_a_second: Vec<&RunRow> = rows.iter().filter(|r| r.t >= 1.0).collect();
+    assert!(after_a_second.len() > 4000, "{} rows", after_a_second.len());
+    for r in after_a_second.iter().step_by(97) {
+        assert!(
+            r.w.iter().all(|w| *w > 100.0),
+            "t = {}: rotors {:?}",
+            r.t,
+            r.w
+        );
+        assert!(was_sent(&r.w), "t = {}: {:?} was never commanded", r.t, r.w);
+    }
+    let worst = rows
+        .iter()
+        .map(|r| {
+            ((r.state[0] - r.reference[0]).powi(2)
+                + (r.state[1] - r.reference[1]).powi(2)
+                + (r.state[2] - r.reference[2]).powi(2))
+            .sqrt()
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 0.2,
+        "the restarted vehicle's tracking error reached {worst} m"
+    );
 }

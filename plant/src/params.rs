@@ -162,6 +162,10 @@ pub struct PlantConfig {
     pub g: Option<f64>,
     pub j_tp: Option<f64>,
     pub omega_max: Option<f64>,
+    /// A floor at z = 0 ([`crate::plant::PlantOptions::ground`]). Unset: each command's
+    /// default (off in `hil sim` and lockstep, the paper's free space; on in the real-time
+    /// rigs, free and triggered).
+    pub ground: Option<bool>,
 }
 
 impl PlantConfig {

@@ -393,6 +393,82 @@ mod tests {
         assert!(p.state()[VZ] < 0.0);
     }
 
+    fn grounded(initial_z: f64) -> Plant {
+        let mut initial = [0.0; 12];
+        initial[Z] = initial_z;
+        Plant::new(
+            Params::default(),
+            PlantOptions {
+                initial,
+                ground: true,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn with_a_ground_a_body_without_thrust_falls_to_the_floor_and_rests_there() {
+        let mut p = grounded(1.0);
+        p.set_rotor_command([0.0; 4]).unwrap();
+        // Free fall from 1 m takes 0.45 s; after 2 s it lies on the floor, at rest.
+        for _ in 0..2000 {
+            p.step();
+            assert!(p.state()[Z] >= 0.0, "below the floor at t = {}", p.time());
+        }
+        assert_eq!(p.state()[Z], 0.0);
+        assert_eq!(p.state()[VZ], 0.0);
+        assert!(p.on_ground());
+    }
+
+    #[test]
+    fn with_a_ground_a_body_below_its_weight_rests_and_one_above_it_takes_off() {
+        let params = Params::default();
+        let hover = params.hover_rotor_speed();
+        let mut p = grounded(0.0);
+        p.set_rotor_command([0.95 * hover; 4]).unwrap();
+        for _ in 0..500 {
+            p.step();
+        }
+        assert_eq!(*p.state(), [0.0; 12], "resting, level and still");
+        p.set_rotor_command([1.05 * hover; 4]).unwrap();
+        for _ in 0..500 {
+            p.step();
+        }
+        assert!(
+            p.state()[Z] > 0.01 && p.state()[VZ] > 0.0,
+            "{:?}",
+            p.state()
+        );
+        assert!(!p.on_ground());
+    }
+
+    #[test]
+    fn a_tilted_landing_ends_level_where_it_touched_down_with_its_heading_kept() {
+        let mut initial = [0.0; 12];
+        initial[Z] = 0.05;
+        initial[VX] = 1.0;
+        initial[PHI] = 0.2;
+        initial[PSI] = 0.7;
+        let mut p = Plant::new(
+            Params::default(),
+            PlantOptions {
+                initial,
+                ground: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        p.set_rotor_command([0.0; 4]).unwrap();
+        for _ in 0..1000 {
+            p.step();
+        }
+        let s = p.state();
+        assert_eq!((s[Z], s[VX], s[PHI], s[DPHI]), (0.0, 0.0, 0.0, 0.0));
+        assert_eq!(s[PSI], 0.7);
+        assert!(s[X] > 0.0 && s[X] < 0.2, "it slid on: {s:?}");
+    }
+
     #[test]
     fn rk4_matches_the_closed_form_of_constant_acceleration() {
         let params = Params::default();

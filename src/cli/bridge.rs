@@ -195,7 +195,11 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
         wait: args.pace.wait.into(),
         params: flight.config.params,
         disturbance: flight.config.disturbance,
-        ground: args.pace.sync != super::process_args::SyncArg::Lockstep,
+        // As `hil plant`: a floor in the real-time rigs, the paper's free space in lockstep.
+        ground: flight
+            .config
+            .ground
+            .unwrap_or(args.pace.sync != super::process_args::SyncArg::Lockstep),
         reference: flight.reference,
         timing: flight.timing,
         law: flight.law.to_string(),
