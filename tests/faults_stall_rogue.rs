@@ -342,8 +342,8 @@ fn observe(d: &Domain, run_id: &str, stop: Arc<AtomicBool>) -> std::thread::Join
 const MS: u64 = 1_000_000;
 /// The free rig's rates (the defaults): 1 kHz plant and control.
 const PERIOD_NS: u64 = MS;
-/// The default `--cmd-timeout` and `--state-timeout` of a free rig at 1 kHz: 50 ms.
-const TIMEOUT_NS: u64 = 50 * MS;
+/// The default `--cmd-timeout` and `--state-timeout` of a free rig at 1 kHz: 100 ms.
+const TIMEOUT_NS: u64 = 100 * MS;
 const STALL: Duration = Duration::from_millis(300);
 /// Samples a subscriber holds (`BUFFER` in common/src/ipc.rs); older ones are overwritten.
 const BUFFER: u64 = 16;

@@ -53,16 +53,19 @@ impl FromStr for SyncMode {
 }
 
 /// How long a free or triggered loop goes without a fresh sample from its peer before the peer
-/// counts as lost (the plant's failsafe, the controller's "plant lost"): 50 ms.
+/// counts as lost (the plant's failsafe, the controller's "plant lost", the bridge's motors
+/// off): 100 ms.
 ///
 /// A sample that merely misses its tick is *late*, not lost: the plant holds the last command
 /// (zero-order hold) and the controller the last State, as they would anyway between ticks. What
-/// separates the two is what a non-real-time Linux does to a loop: measured on the 2-core VM
-/// (`hil run`, 30 s runs, see docs/two-processes.md), the gaps between fresh commands are one
-/// period at p99, and the host's stalls of 4 to 20 ms come a few times a minute; 50 ms is above
-/// every stall seen there, and still short beside a quadrotor's dynamics (its slowest pole is
-/// about 1 s), so that a dead peer is found quickly.
-pub const LOST_TIMEOUT: Duration = Duration::from_millis(50);
+/// separates the two is what a non-real-time Linux does to a loop. Measured on the 2-core VM
+/// (`hil run`, 30 s, 1 kHz; docs/two-processes.md, "Late and lost"): the gap between two fresh
+/// commands is one period at p99; the host's stalls, which SCHED_FIFO does not prevent (the
+/// vCPU itself is descheduled), reach 4 to 30 ms a few times a minute; without SCHED_FIFO, with
+/// builds on both cores, a gap of 62 ms was seen. 100 ms is above all of them, and still ten
+/// times shorter than the quadrotor's slowest closed-loop time constant (about 1 s), so that a
+/// dead peer is found long before the body drifts.
+pub const LOST_TIMEOUT: Duration = Duration::from_millis(100);
 
 /// The watchdog of a free or triggered loop when none is given: [`LOST_TIMEOUT`], or three
 /// control periods if they are longer (a slow control rate).

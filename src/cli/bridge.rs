@@ -97,7 +97,7 @@ pub struct BridgeArgs {
     pub wire: WireArgs,
     #[command(flatten)]
     pub events: EventsArgs,
-    /// No fresh RotorCommand for this long: motors off, disarmed. Default: 50ms, or 3 control
+    /// No fresh RotorCommand for this long: motors off, disarmed. Default: 100ms, or 3 control
     /// periods if longer (free), 100ms (lockstep).
     #[arg(long, value_name = "DURATION", value_parser = duration, allow_hyphen_values = true)]
     pub cmd_timeout: Option<Duration>,

@@ -32,7 +32,7 @@ pub struct ControllerArgs {
     pub events: EventsArgs,
     /// No fresh State for this long (s): the plant is lost (counted, an event); a State older
     /// than this is stale (counted, not answered). A State that only misses a tick is late and
-    /// counted. Default: 0.05 (or 3 control periods, if longer).
+    /// counted. Default: 0.1 (or 3 control periods, if longer).
     #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub state_timeout: Option<f64>,
     /// Write the controller's run log here: per answered State, the state as received, the

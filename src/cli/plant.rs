@@ -43,7 +43,7 @@ pub struct PlantArgs {
     pub realtime: bool,
     /// No fresh RotorCommand for this long (s): the controller is lost, failsafe (free,
     /// triggered), or an error (lockstep). A command that only misses a tick is late, held and
-    /// counted. Default: 0.05 (or 3 control periods, if longer); 2 s in lockstep.
+    /// counted. Default: 0.1 (or 3 control periods, if longer); 2 s in lockstep.
     #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub cmd_timeout: Option<f64>,
     /// What the rotors do in failsafe.
