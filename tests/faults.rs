@@ -48,7 +48,8 @@ fn every_kill_of_the_controller_the_plant_and_the_bridge_is_detected_survived_an
         s.local_addr().unwrap().port().to_string()
     };
     // The two rigs side by side, each in its own domain: 20 kills of the controller and 20 of
-    // the plant in turn, and 20 of the bridge (between a controller and a vehicle).
+    // the plant in turn; and the bridge, the vehicle and the controller of the bridge rig, 7
+    // kills each. Recovered means flying again, judged from the integrator's flight.
     let (plant_rig, bridge_rig) = std::thread::scope(|s| {
         let a = s.spawn(|| {
             soak(
@@ -65,9 +66,9 @@ fn every_kill_of_the_controller_the_plant_and_the_bridge_is_detected_survived_an
                     "--rig",
                     "bridge",
                     "--victims",
-                    "bridge",
+                    "bridge,vehicle,controller",
                     "--kills",
-                    "20",
+                    "21",
                     "--kill-every",
                     "1",
                     "--port",
@@ -78,11 +79,18 @@ fn every_kill_of_the_controller_the_plant_and_the_bridge_is_detected_survived_an
         (a.join().unwrap(), b.join().unwrap())
     });
     assert_every_kill_survived(&plant_rig, 40);
-    assert_every_kill_survived(&bridge_rig, 20);
+    assert_every_kill_survived(&bridge_rig, 21);
     let roles = &plant_rig["roles"];
     assert_eq!(roles["controller"]["killed"], 20);
     assert_eq!(roles["plant"]["killed"], 20);
-    assert_eq!(bridge_rig["roles"]["bridge"]["killed"], 20);
+    for role in ["bridge", "vehicle", "controller"] {
+        let r = &bridge_rig["roles"][role];
+        assert_eq!(r["killed"], 7, "{role}: {r}");
+        // Every process's steps count, the killed ones' from their last status.
+        assert!(r["steps"].as_u64().unwrap() > 10_000, "{role}: {r}");
+    }
+    assert_eq!(bridge_rig["rig_restarts"], 0, "{bridge_rig}");
+    assert_eq!(plant_rig["rig_restarts"], 0, "{plant_rig}");
     // The plant's watchdog fired at least once per dead controller.
     assert!(roles["plant"]["failsafe_entries"].as_u64().unwrap() >= 20);
     // Every plant log says how its run ended: 20 killed, the last one by SIGINT with nothing
