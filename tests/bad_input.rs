@@ -237,6 +237,8 @@ enum Accepts {
     Finite,
     /// One of these strings.
     OneOf(&'static [&'static str]),
+    /// true or false.
+    Bool,
 }
 
 /// Every key's domain. A key of the example that is not here fails the test.
@@ -245,6 +247,7 @@ fn accepts(path: &str) -> Option<Accepts> {
     let (table, key) = path.rsplit_once('.')?;
     Some(match (table, key) {
         ("plant", "j_tp") => NonNegative,
+        ("plant", "ground") => Bool,
         ("plant", "m" | "ix" | "iy" | "iz" | "b" | "d" | "l" | "g" | "omega_max") => Positive,
         ("disturbance", "force") => Finite,
         ("disturbance", "force_t0") => NonNegative,
@@ -368,6 +371,13 @@ fn wrong_types(v: &Value) -> Vec<(&'static str, Value)> {
             ("an array", arr(vec![Value::Float(1.0)])),
             ("a table", table_of("x", Value::Float(1.0))),
         ],
+        Value::Boolean(_) => vec![
+            ("a number", Value::Integer(1)),
+            ("a string", Value::String("true".into())),
+            ("a float", Value::Float(0.0)),
+            ("an array", arr(vec![Value::Boolean(true)])),
+            ("a table", table_of("x", Value::Boolean(true))),
+        ],
         Value::String(s) => vec![
             ("a number", Value::Integer(1)),
             ("a float", Value::Float(1.5)),
@@ -414,7 +424,7 @@ fn out_of_range(a: Accepts) -> Vec<f64> {
         Accepts::Positive => [&not_finite[..], &[-1.0, 0.0, -0.0, -1e300]].concat(),
         Accepts::NonNegative => [&not_finite[..], &[-1.0, -1e-300, -1e300]].concat(),
         Accepts::Finite => not_finite.to_vec(),
-        Accepts::OneOf(_) => vec![],
+        Accepts::OneOf(_) | Accepts::Bool => vec![],
     }
 }
 
@@ -558,6 +568,8 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                     }
                 }
             }
+            // Every value of the right type is in range.
+            (Value::Boolean(_), Accepts::Bool) => {}
             (Value::String(_), Accepts::OneOf(allowed)) => {
                 for bad in ["pid", "", "TABLE", " table", "lqr "] {
                     assert!(!allowed.contains(&bad));

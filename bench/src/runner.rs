@@ -251,7 +251,9 @@ fn run_bridge_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseR
         if in_domain {
             args.extend(domain.iter().cloned());
         }
-        args.extend(["--link".into(), link]);
+        // Pinned and given their priority from outside, before they start: they must not
+        // change it themselves.
+        args.extend(["--link".into(), link, "--rt-priority".into(), "off".into()]);
         ChildSpec::new(role, &opts.exe, args).pinned(cpu, opts.rt_priority.filter(|_| fifo))
     };
     let (bridge_cpu, vehicle_cpu) = opts.bridge_cpus;

@@ -67,6 +67,8 @@ pub struct BridgeOptions {
     pub peer_timeout: Duration,
     /// Put the latency histogram whole into the report (for `hil bench`).
     pub export_histograms: bool,
+    /// Real-time setup of the loop thread.
+    pub rt: hil_common::rt::RtRequest,
 }
 
 #[derive(Debug, Error)]
@@ -77,6 +79,8 @@ pub enum BridgeError {
     Link(#[from] LinkError),
     #[error(transparent)]
     Wire(#[from] WireError),
+    #[error(transparent)]
+    Rt(#[from] hil_common::rt::RtError),
 }
 
 /// What the bridge reports at the end (`hil bridge --json`).
@@ -494,6 +498,9 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
                 "no-controller"
             });
         };
+        // Held until the loop ends: it holds /dev/cpu_dma_latency when asked for.
+        let grant = hil_common::rt::apply(&self.opts.rt)?;
+        grant.log();
         // ArduPilot's physics waits for a first (idle) servo packet; it is sent again until the
         // first state comes, in case the physics started after us.
         let mut next_start = monotonic_ns();

@@ -53,6 +53,8 @@ pub struct VehicleOptions {
     pub peer_timeout: Duration,
     /// Put the round-trip histogram whole into the report (for `hil bench`).
     pub export_histograms: bool,
+    /// Real-time setup of the loop thread (free: the vehicle paces itself).
+    pub rt: hil_common::rt::RtRequest,
 }
 
 #[derive(Debug, Error)]
@@ -65,6 +67,8 @@ pub enum VehicleError {
     Log(#[from] RunLogError),
     #[error(transparent)]
     Pacer(#[from] PacerError),
+    #[error(transparent)]
+    Rt(#[from] hil_common::rt::RtError),
     #[error("no command from the bridge over {link} for {waited_ms} ms (at t = {sim_time:.3} s)")]
     NoCommand {
         link: String,
@@ -175,7 +179,10 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
     let ended = ended?;
     let wall = (monotonic_ns() - started) as f64 / 1e9;
     drop(v.rows.take());
-    let log_rows = writer.map(|w| w.finish()).transpose()?;
+    let dropped_rows = v.events.dropped();
+    let log_rows = writer
+        .map(|w| w.finish_with_end(ended, dropped_rows))
+        .transpose()?;
     let steps = v.plant.steps();
     Ok(VehicleReport {
         summary: FlightSummary {
@@ -424,6 +431,8 @@ impl Vehicle<'_> {
         };
         self.apply(&first);
         let omega_max = self.opts.params.omega_max;
+        let grant = hil_common::rt::apply(&self.opts.rt)?;
+        grant.log();
         pacer.start();
         loop {
             pacer.wait();
@@ -446,6 +455,8 @@ impl Vehicle<'_> {
             pacer.finish_step();
             self.overruns = pacer.stats().overruns;
             if self.shutdown.requested() {
+                // The state the last step reached is logged too: the log ends where the body is.
+                self.record();
                 return Ok("signal");
             }
         }

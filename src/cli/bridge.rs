@@ -15,7 +15,7 @@ use hil_common::sync::SyncMode;
 use hil_plant::node::LogOptions;
 
 use super::flight_args::FlightArgs;
-use super::process_args::{DomainArgs, EventsArgs, LoopArgs};
+use super::process_args::{DomainArgs, EventsArgs, LoopArgs, RtArgs};
 use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -96,6 +96,8 @@ pub struct BridgeArgs {
     #[command(flatten)]
     pub wire: WireArgs,
     #[command(flatten)]
+    pub rt: RtArgs,
+    #[command(flatten)]
     pub events: EventsArgs,
     /// No fresh RotorCommand for this long: motors off, disarmed. Default: 100ms, or 3 control
     /// periods if longer (free), 100ms (lockstep).
@@ -139,6 +141,10 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
         duration_s: Some(flight.timing.duration_s),
         peer_timeout: args.pace.peer_timeout(),
         export_histograms: args.pace.histograms,
+        // Free: a real-time loop at the control rate; lockstep runs as fast as the vehicle.
+        rt: args
+            .rt
+            .request(args.pace.wait.into(), sync != SyncMode::Lockstep),
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = node::run(&opts, &shutdown).map_err(|e| match e {
@@ -169,6 +175,8 @@ pub struct VehicleArgs {
     pub pace: LoopArgs,
     #[command(flatten)]
     pub wire: WireArgs,
+    #[command(flatten)]
+    pub rt: RtArgs,
     #[command(flatten)]
     pub events: EventsArgs,
     /// MAVLink: send ODOMETRY (LOCAL_NED / BODY_FRD) instead of HIL_STATE_QUATERNION.
@@ -211,6 +219,11 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
         }),
         peer_timeout: args.pace.peer_timeout(),
         export_histograms: args.pace.histograms,
+        // Free: the vehicle's own real-time loop; lockstep runs as fast as the bridge answers.
+        rt: args.rt.request(
+            args.pace.wait.into(),
+            args.pace.sync != super::process_args::SyncArg::Lockstep,
+        ),
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {
