@@ -1080,6 +1080,7 @@ fn base_args(sub: &str, fx: &Fixture) -> Option<Base> {
         }),
         "plant" | "controller" => (vec![], peer()),
         "clean" => (vec![], vec![("--json", String::new())]),
+        "contract" => (vec![], vec![("--json", String::new())]),
         "bridge" => (vec![], {
             let mut v = peer();
             v.push(("--link", s("udp://127.0.0.1:9")));
@@ -1187,7 +1188,7 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
         let (args, domain) = invocation(sub, &fx, &options, None, &[]);
         // The base itself is valid: what follows is refused for the one bad value alone.
         let expect = match sub {
-            "sim" | "gains" | "plot" | "run" | "clean" => Expect::Accepted,
+            "sim" | "gains" | "plot" | "run" | "clean" | "contract" => Expect::Accepted,
             _ => Expect::NotRefused,
         };
         if sub != "bench" {

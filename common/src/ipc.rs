@@ -1,8 +1,9 @@
 //! The iceoryx2 plumbing: one node per process, an [`Outbox`] per message it publishes and an
 //! [`Inbox`] per message it takes, each paired with an event service that wakes the reader.
 //!
-//! Every service of a run is opened with the same quality of service, whichever process comes
-//! first. Samples are loaned from shared memory, written in place and sent; a reader copies the
+//! Every service of a run is opened with the settings of the contract ([`crate::contract`]),
+//! whichever process comes first; a service a peer made otherwise (another layout, type name,
+//! iceoryx2 version or settings) is refused with [`IpcError::Contract`], naming the mismatch. Samples are loaned from shared memory, written in place and sent; a reader copies the
 //! few hundred bytes out and releases the slot at once, so a slow reader never holds the writer's
 //! memory.
 //!
@@ -32,14 +33,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use thiserror::Error;
 
-/// Publishers a service admits: the process, a restarted one while the old is being cleaned,
-/// and room for a bridge or a test's rogue publisher.
-const MAX_PUBLISHERS: usize = 4;
-/// Subscribers: the peer, `hil run`'s progress observer, a benchmark or a recorder.
-const MAX_SUBSCRIBERS: usize = 8;
-const MAX_NODES: usize = 16;
-/// Room for a reader that wakes late; older samples are overwritten (the newest matters).
-const BUFFER: usize = 16;
+use crate::contract;
+
 /// Longest a service name may be once the run id is in it.
 const MAX_SERVICE_NAME: usize = 255;
 
@@ -79,6 +74,13 @@ pub enum IpcError {
         port: &'static str,
         detail: String,
     },
+    /// A peer made the service otherwise than the contract says: another layout, type name,
+    /// iceoryx2 version or settings.
+    #[error(
+        "the iceoryx2 service `{service}` does not match the contract (`hil contract --json`, \
+         docs/contract.md): {mismatch}"
+    )]
+    Contract { service: String, mismatch: String },
     #[error("cannot list the iceoryx2 nodes: {0}")]
     List(String),
     #[error("iceoryx2 {what} failed on `{service}`: {detail}")]
@@ -285,36 +287,192 @@ fn service_name(name: &str) -> Result<ServiceName, IpcError> {
 fn open_pub_sub<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
-    history: usize,
 ) -> Result<publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
-    node.service_builder(&service_name(name)?)
+    let set = contract::pub_sub_settings(name);
+    let service = service_name(name)?;
+    node.service_builder(&service)
         .publish_subscribe::<T>()
-        .max_publishers(MAX_PUBLISHERS)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .max_nodes(MAX_NODES)
-        .subscriber_max_buffer_size(BUFFER)
-        .history_size(history)
-        .enable_safe_overflow(true)
+        .max_publishers(set.max_publishers)
+        .max_subscribers(set.max_subscribers)
+        .max_nodes(set.max_nodes)
+        .subscriber_max_buffer_size(set.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(set.subscriber_max_borrowed_samples)
+        .history_size(set.history_size)
+        .enable_safe_overflow(set.enable_safe_overflow)
         .open_or_create()
-        .map_err(|e| IpcError::Service {
-            service: name.into(),
-            detail: format!("{e:?}"),
+        .map_err(|e| {
+            use iceoryx2::service::builder::publish_subscribe::{
+                PublishSubscribeOpenError as Open, PublishSubscribeOpenOrCreateError as E,
+            };
+            match e {
+                E::PublishSubscribeOpenError(
+                    Open::IncompatibleTypes
+                    | Open::VersionMismatch
+                    | Open::IncompatibleOverflowBehavior
+                    | Open::DoesNotSupportRequestedMinBufferSize
+                    | Open::DoesNotSupportRequestedMinHistorySize
+                    | Open::DoesNotSupportRequestedMinSubscriberBorrowedSamples
+                    | Open::DoesNotSupportRequestedAmountOfPublishers
+                    | Open::DoesNotSupportRequestedAmountOfSubscribers
+                    | Open::DoesNotSupportRequestedAmountOfNodes,
+                ) => IpcError::Contract {
+                    service: name.into(),
+                    mismatch: explain_pub_sub::<T>(node.config(), &service, name, &e),
+                },
+                other => IpcError::Service {
+                    service: name.into(),
+                    detail: format!("{other:?}"),
+                },
+            }
         })
+}
+
+/// What the existing service `name` holds that the contract does not: its payload type, its
+/// iceoryx2 version, or its settings, read from the service itself.
+#[cold]
+fn explain_pub_sub<T: ZeroCopySend>(
+    config: &Config,
+    service: &ServiceName,
+    name: &str,
+    err: &impl Debug,
+) -> String {
+    use iceoryx2::service::Service as _;
+    use iceoryx2::service::messaging_pattern::MessagingPattern;
+    use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as StaticPattern;
+    // Safety: type_name has no preconditions; it is unsafe only to implement.
+    let ours = contract::PayloadType {
+        type_name: unsafe { <T as ZeroCopySend>::type_name() }.to_owned(),
+        size: std::mem::size_of::<T>(),
+        align: std::mem::align_of::<T>(),
+    };
+    let details = match ipc::Service::details(service, config, MessagingPattern::PublishSubscribe) {
+        Ok(Some(d)) => d,
+        // A service of another iceoryx2 version may not even read back.
+        _ => {
+            return format!(
+                "it cannot be read with iceoryx2 {} ({err:?}): a peer of another iceoryx2 version \
+                 made it? every peer must use iceoryx2 {}",
+                contract::iceoryx2_version(),
+                contract::iceoryx2_version()
+            );
+        }
+    };
+    let st = &details.static_details;
+    let version = st.iceoryx2_version().to_string();
+    if version != contract::iceoryx2_version() {
+        return format!(
+            "it was made with iceoryx2 {version}, and the contract is iceoryx2 {}: every peer \
+             must use iceoryx2 {}",
+            contract::iceoryx2_version(),
+            contract::iceoryx2_version()
+        );
+    }
+    let StaticPattern::PublishSubscribe(ps) = st.messaging_pattern() else {
+        return format!("it is not a publish-subscribe service ({err:?})");
+    };
+    let p = &ps.message_type_details().payload;
+    let theirs = contract::PayloadType {
+        type_name: p.type_name().to_string(),
+        size: p.size(),
+        align: p.alignment(),
+    };
+    if theirs != ours {
+        let mut what = Vec::new();
+        if theirs.type_name != ours.type_name {
+            what.push("type name");
+        }
+        if theirs.size != ours.size {
+            what.push("size");
+        }
+        if theirs.align != ours.align {
+            what.push("alignment");
+        }
+        return format!(
+            "its payload is {theirs}, where the contract's is {ours} (another {}): a peer with \
+             another mirror of the message made it",
+            what.join(", ")
+        );
+    }
+    let want = contract::pub_sub_settings(name);
+    let got = contract::PubSubSettings {
+        history_size: ps.history_size(),
+        subscriber_max_buffer_size: ps.subscriber_max_buffer_size(),
+        subscriber_max_borrowed_samples: ps.subscriber_max_borrowed_samples(),
+        max_publishers: ps.max_publishers(),
+        max_subscribers: ps.max_subscribers(),
+        max_nodes: ps.max_nodes(),
+        enable_safe_overflow: ps.has_safe_overflow(),
+    };
+    let diff: Vec<String> = [
+        ("history_size", got.history_size, want.history_size),
+        (
+            "subscriber_max_buffer_size",
+            got.subscriber_max_buffer_size,
+            want.subscriber_max_buffer_size,
+        ),
+        (
+            "subscriber_max_borrowed_samples",
+            got.subscriber_max_borrowed_samples,
+            want.subscriber_max_borrowed_samples,
+        ),
+        ("max_publishers", got.max_publishers, want.max_publishers),
+        ("max_subscribers", got.max_subscribers, want.max_subscribers),
+        ("max_nodes", got.max_nodes, want.max_nodes),
+        (
+            "enable_safe_overflow",
+            usize::from(got.enable_safe_overflow),
+            usize::from(want.enable_safe_overflow),
+        ),
+    ]
+    .iter()
+    .filter(|(_, g, w)| g != w)
+    .map(|(k, g, w)| format!("{k} {g} (contract: {w})"))
+    .collect();
+    format!("it was made with other settings: {}", diff.join(", "))
 }
 
 fn open_event(
     node: &Node<ipc::Service>,
     name: &str,
 ) -> Result<event::PortFactory<ipc::Service>, IpcError> {
+    let set = contract::event_settings();
     node.service_builder(&service_name(name)?)
         .event()
-        .max_notifiers(MAX_PUBLISHERS)
-        .max_listeners(MAX_SUBSCRIBERS)
-        .max_nodes(MAX_NODES)
+        .max_notifiers(set.max_notifiers)
+        .max_listeners(set.max_listeners)
+        .max_nodes(set.max_nodes)
+        .event_id_max_value(set.event_id_max_value)
         .open_or_create()
-        .map_err(|e| IpcError::Service {
-            service: name.into(),
-            detail: format!("{e:?}"),
+        .map_err(|e| {
+            use iceoryx2::service::builder::event::{
+                EventOpenError as Open, EventOpenOrCreateError as E,
+            };
+            match e {
+                E::EventOpenError(
+                    Open::DoesNotSupportRequestedAmountOfNotifiers
+                    | Open::DoesNotSupportRequestedAmountOfListeners
+                    | Open::DoesNotSupportRequestedAmountOfNodes
+                    | Open::DoesNotSupportRequestedMaxEventId
+                    | Open::IncompatibleMessagingPattern
+                    | Open::VersionMismatch,
+                ) => IpcError::Contract {
+                    service: name.into(),
+                    mismatch: format!(
+                        "it was made by a peer with other event settings or another iceoryx2 \
+                         version ({e:?}); the contract: max_notifiers {}, max_listeners {}, \
+                         max_nodes {}, event_id_max_value {}, iceoryx2 {}",
+                        set.max_notifiers,
+                        set.max_listeners,
+                        set.max_nodes,
+                        set.event_id_max_value,
+                        contract::iceoryx2_version()
+                    ),
+                },
+                other => IpcError::Service {
+                    service: name.into(),
+                    detail: format!("{other:?}"),
+                },
+            }
         })
 }
 
@@ -331,7 +489,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
     /// Opens (or creates) `topic` and its `event` service. A new State reader receives the last
     /// sample at once (history 1); commands have no history, an old one answers nothing.
     pub fn open(node: &Node<ipc::Service>, topic: &str, event: &str) -> Result<Self, IpcError> {
-        let service = open_pub_sub::<T>(node, topic, history_for(topic))?;
+        let service = open_pub_sub::<T>(node, topic)?;
         let publisher = service
             .publisher_builder()
             .create()
@@ -402,7 +560,7 @@ pub struct Inbox<T: Debug + ZeroCopySend + Copy + 'static> {
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
     pub fn open(node: &Node<ipc::Service>, topic: &str, event: &str) -> Result<Self, IpcError> {
-        let service = open_pub_sub::<T>(node, topic, history_for(topic))?;
+        let service = open_pub_sub::<T>(node, topic)?;
         let subscriber = service
             .subscriber_builder()
             .create()
@@ -475,10 +633,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
             detail: format!("{e:?}"),
         }
     }
-}
-
-fn history_for(topic: &str) -> usize {
-    if topic.ends_with("/state") { 1 } else { 0 }
 }
 
 /// Calls [`leave_domain`] when dropped: declared before a process's node, it runs after the

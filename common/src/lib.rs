@@ -3,6 +3,7 @@
 
 pub mod alloc_count;
 pub mod clock;
+pub mod contract;
 pub mod events;
 pub mod flight_stats;
 pub mod freshness;

@@ -3,6 +3,7 @@
 mod bench;
 mod bridge;
 mod clean;
+mod contract;
 mod controller;
 mod exe;
 mod flight_args;
@@ -41,6 +42,7 @@ enum Command {
     Plot(plot::PlotArgs),
     Soak(soak::SoakArgs),
     Clean(clean::CleanArgs),
+    Contract(contract::ContractArgs),
 }
 
 pub fn run(cli: Cli) -> Result<(), Failure> {
@@ -62,6 +64,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Plot(args) => plot::run(args),
         Command::Soak(args) => soak::run(args),
         Command::Clean(args) => clean::run(args),
+        Command::Contract(args) => contract::run(args),
     }
 }
 
