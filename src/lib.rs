@@ -1,9 +1,14 @@
-//! The `hil` command line's library: configuration, the one-process simulation, the run log and
-//! its figures. The binary (`src/main.rs`) only parses arguments and prints.
+//! The `hil` command line's library: its subcommands ([`cli`]), configuration, the one-process
+//! simulation, the run log and its figures. The binary (`src/main.rs`) only installs the
+//! counting allocator and calls [`cli`]; a user's own controller program calls
+//! [`controller_main`] to be a controller process with the options of `hil controller`.
 
+pub mod cli;
 pub mod config;
 pub mod plot;
 pub mod sim;
 
 /// Shared with the processes; re-exported where `hil sim` users found them.
 pub use hil_common::{flight_stats, runlog};
+
+pub use cli::controller::controller_main;

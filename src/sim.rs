@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use hil_controller::{Controller, DesignError, LawKind, Reference};
+use hil_controller::{DesignError, LawKind, PaperController, Reference};
 use hil_plant::{Plant, PlantError, PlantOptions, state};
 use thiserror::Error;
 
@@ -15,6 +15,15 @@ use hil_common::flight_stats::FlightStats;
 use hil_common::runlog::RunRow;
 
 /// Everything a flight is made of.
+/// What a flight is made of but the law: what a user's own controller is given
+/// ([`crate::controller_main`]).
+#[derive(Debug, Clone)]
+pub struct Course {
+    pub reference: Reference,
+    pub timing: Timing,
+    pub config: Config,
+}
+
 #[derive(Debug, Clone)]
 pub struct Flight {
     pub law: LawKind,
@@ -39,8 +48,8 @@ pub enum SimError {
 impl Flight {
     /// The controller of this flight, designed from the nominal parameters; a failure names
     /// the keys of the configuration file it is due to.
-    pub fn controller(&self) -> Result<Controller, SimError> {
-        Controller::new(
+    pub fn controller(&self) -> Result<PaperController, SimError> {
+        PaperController::new(
             self.law,
             &self.config.params,
             &self.config.controller,

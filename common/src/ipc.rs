@@ -91,6 +91,18 @@ pub enum IpcError {
     },
 }
 
+/// Whether an error is a peer's breach of the contract (bad input, exit code 2, where the
+/// command reports it), rather than a failure of the machine.
+pub trait ContractBreach {
+    fn breaks_contract(&self) -> bool;
+}
+
+impl ContractBreach for IpcError {
+    fn breaks_contract(&self) -> bool {
+        matches!(self, IpcError::Contract { .. })
+    }
+}
+
 impl IpcOptions {
     pub fn with_prefix(prefix: &str) -> Self {
         Self {

@@ -33,6 +33,12 @@ pub enum LinkError {
     },
 }
 
+impl crate::ipc::ContractBreach for LinkError {
+    fn breaks_contract(&self) -> bool {
+        matches!(self, LinkError::Ipc(e) if crate::ipc::ContractBreach::breaks_contract(e))
+    }
+}
+
 /// Which transport carries a run, and where.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub enum Transport {

@@ -1,7 +1,7 @@
 //! ns per call of each law's controller step (reference sample, law, inverse mixer, limits).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use hil_controller::{Controller, ControllerConfig, LawKind, Reference};
+use hil_controller::{ControllerConfig, LawKind, PaperController, Reference};
 use hil_plant::Params;
 use std::hint::black_box;
 
@@ -14,7 +14,7 @@ fn law_steps(c: &mut Criterion) {
     }
     let omega = [params.hover_rotor_speed(); 4];
     for kind in LawKind::ALL {
-        let ctl = Controller::new(
+        let ctl = PaperController::new(
             kind,
             &params,
             &ControllerConfig::default(),

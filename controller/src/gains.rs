@@ -25,9 +25,46 @@ pub struct SubsystemReport {
     pub r: f64,
 }
 
+/// The plant parameters a design used, for a controller of another language that mixes its
+/// own rotor speeds (the mixer of eq. 25 and the rotor limit).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ParamsReport {
+    pub m: f64,
+    pub g: f64,
+    pub ix: f64,
+    pub iy: f64,
+    pub iz: f64,
+    pub b: f64,
+    pub d: f64,
+    pub l: f64,
+    pub j_tp: f64,
+    pub omega_max: f64,
+}
+
+impl From<&Params> for ParamsReport {
+    fn from(p: &Params) -> Self {
+        Self {
+            m: p.m,
+            g: p.g,
+            ix: p.ix,
+            iy: p.iy,
+            iz: p.iz,
+            b: p.b,
+            d: p.d,
+            l: p.l,
+            j_tp: p.j_tp,
+            omega_max: p.omega_max,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct GainsReport {
     pub law: &'static str,
+    /// The plant parameters of the design.
+    pub params: ParamsReport,
+    /// Ū: the thrust and moments at hover (m·g, 0, 0, 0), about which the LQRs act.
+    pub hover_inputs: [f64; 4],
     /// 4 rows (u1..u4) × 12 columns (state order), for lqr and dlqr.
     #[serde(rename = "K", skip_serializing_if = "Option::is_none")]
     pub k: Option<Vec<Vec<f64>>>,
@@ -76,6 +113,8 @@ impl GainsReport {
     pub fn new(kind: LawKind, params: &Params, design: &Design) -> Result<Self, DesignError> {
         let mut report = GainsReport {
             law: kind.name(),
+            params: params.into(),
+            hover_inputs: crate::linearize::hover_inputs(params),
             k: None,
             eigenvalues: vec![],
             riccati_residual: None,

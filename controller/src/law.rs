@@ -1,5 +1,5 @@
-//! The four laws behind one type, and the controller step the processes run:
-//! reference at t → law → inverse mixer → rotor limits.
+//! The paper's four laws behind one type, [`PaperController`], and its step:
+//! reference at t → law → inverse mixer → rotor limits. It is one [`crate::Controller`].
 
 use std::fmt;
 use std::str::FromStr;
@@ -177,21 +177,33 @@ pub struct Command {
     pub saturated: bool,
 }
 
-/// The controller: a law, its reference and the nominal mixer. `step` allocates nothing.
+impl Command {
+    /// Just these rotor speeds: the thrust and moments asked for are not known (NaN in the log),
+    /// nothing saturated.
+    pub fn rotor_speeds(omega: RotorSpeeds) -> Self {
+        Self {
+            omega,
+            requested: [f64::NAN; 4],
+            saturated: false,
+        }
+    }
+}
+
+/// The paper's controller: a law, its reference and the nominal mixer. `step` allocates nothing.
 ///
 /// ```
-/// use hil_controller::{Controller, ControllerConfig, LawKind, Reference};
+/// use hil_controller::{ControllerConfig, LawKind, PaperController, Reference};
 /// use hil_plant::Params;
 ///
 /// let params = Params::default();
-/// let ctl = Controller::new(LawKind::Lqr, &params, &ControllerConfig::default(), Reference::paper())
+/// let ctl = PaperController::new(LawKind::Lqr, &params, &ControllerConfig::default(), Reference::paper())
 ///     .unwrap();
 /// // At rest at the start of the paper reference, the law asks for hover.
 /// let cmd = ctl.step(0.0, &[0.0; 12], &[params.hover_rotor_speed(); 4]);
 /// assert!((cmd.requested[0] - params.m * params.g).abs() < 1e-12);
 /// ```
 #[derive(Debug, Clone)]
-pub struct Controller {
+pub struct PaperController {
     kind: LawKind,
     law: Law,
     design: Design,
@@ -200,7 +212,7 @@ pub struct Controller {
     omega_max: f64,
 }
 
-impl Controller {
+impl PaperController {
     pub fn new(
         kind: LawKind,
         params: &Params,
@@ -225,7 +237,7 @@ impl Controller {
         self.step_with(&self.reference.sample(t), x, omega)
     }
 
-    /// [`Controller::step`] with the reference already sampled at t (a caller that needs it
+    /// [`PaperController::step`] with the reference already sampled at t (a caller that needs it
     /// anyway saves sampling it twice; the command is the same, bit for bit).
     #[inline]
     pub fn step_with(&self, r: &RefSample, x: &State, omega: &RotorSpeeds) -> Command {
@@ -248,6 +260,21 @@ impl Controller {
 
     pub fn reference(&self) -> &Reference {
         &self.reference
+    }
+}
+
+impl crate::Controller for PaperController {
+    fn name(&self) -> &str {
+        self.kind.name()
+    }
+
+    #[inline]
+    fn step(&mut self, t: f64, x: &State, omega: &RotorSpeeds) -> Command {
+        PaperController::step(self, t, x, omega)
+    }
+
+    fn reference(&self, t: f64) -> Option<RefSample> {
+        Some(self.reference.sample(t))
     }
 }
 

@@ -5,14 +5,15 @@
 //! * [`lqr`], [`dlqr`]: centralized and decentralized LQR.
 //! * [`fl`]: feedback linearization, with (`fl`) and without (`fl-paper`) the rate feedforward.
 //! * [`reference`]: the paper's trajectory, steps, or a waypoint file.
-//! * [`law`]: [`Controller`], the step the controller process runs.
+//! * [`controller`]: the [`Controller`] trait, what the controller process runs: the paper's laws
+//!   ([`PaperController`], in [`law`]) or a user's own.
 //!
 //! ```
-//! use hil_controller::{Controller, ControllerConfig, LawKind, Reference};
+//! use hil_controller::{ControllerConfig, LawKind, PaperController, Reference};
 //! use hil_plant::{Params, Plant, PlantOptions};
 //!
 //! let params = Params::default();
-//! let ctl = Controller::new(LawKind::Fl, &params, &ControllerConfig::default(), Reference::paper())
+//! let ctl = PaperController::new(LawKind::Fl, &params, &ControllerConfig::default(), Reference::paper())
 //!     .unwrap();
 //! let mut plant = Plant::new(params, PlantOptions::default()).unwrap();
 //! for _ in 0..12_000 {
@@ -28,6 +29,7 @@
 //! ```
 
 pub mod config;
+pub mod controller;
 pub mod dlqr;
 pub mod eigen;
 pub mod fl;
@@ -42,5 +44,6 @@ pub mod riccati;
 pub use hil_common::reference;
 
 pub use config::{ConfigError, ControllerConfig};
-pub use law::{Command, Controller, Design, DesignError, Law, LawKind};
+pub use controller::Controller;
+pub use law::{Command, Design, DesignError, Law, LawKind, PaperController};
 pub use reference::{RefSample, Reference, ReferenceError};

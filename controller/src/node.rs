@@ -1,5 +1,5 @@
-//! The controller process: the law stepped on every State the plant publishes, answered with a
-//! RotorCommand over iceoryx2.
+//! The controller process: any [`Controller`] (the paper's laws, or a user's own) stepped on
+//! every State the plant publishes, answered with a RotorCommand over iceoryx2.
 //!
 //! * `lockstep`: answers every requested State, in order; the plant waits for it.
 //! * `triggered`: wakes on each State (the plant's event, or polling with `--wait spin`) and
@@ -34,7 +34,7 @@ use hil_common::topics::Topics;
 use hil_common::waiting::{Waited, wait_for};
 use thiserror::Error;
 
-use crate::law::Controller;
+use crate::Controller;
 
 /// Everything the controller process is run with.
 #[derive(Debug, Clone)]
@@ -84,6 +84,16 @@ pub enum ControllerNodeError {
          {last_step}): it stalled or died"
     )]
     PlantLost { silent_s: f64, last_step: u64 },
+}
+
+impl hil_common::ipc::ContractBreach for ControllerNodeError {
+    fn breaks_contract(&self) -> bool {
+        match self {
+            ControllerNodeError::Ipc(e) => e.breaks_contract(),
+            ControllerNodeError::Link(e) => e.breaks_contract(),
+            _ => false,
+        }
+    }
 }
 
 /// What the controller reports at the end.
@@ -155,8 +165,8 @@ impl Counters {
     }
 }
 
-struct Loop<'a, L: Link<RotorCommand, StateMsg>> {
-    ctl: &'a Controller,
+struct Loop<'a, C: Controller, L: Link<RotorCommand, StateMsg>> {
+    ctl: &'a mut C,
     opts: &'a ControllerNodeOptions,
     shutdown: &'a Shutdown,
     link: L,
@@ -185,8 +195,8 @@ struct Loop<'a, L: Link<RotorCommand, StateMsg>> {
 
 /// Runs the controller process until the plant ends the run, a signal arrives or the plant is
 /// lost.
-pub fn run(
-    ctl: &Controller,
+pub fn run<C: Controller>(
+    ctl: &mut C,
     opts: &ControllerNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
@@ -216,9 +226,9 @@ pub fn run(
 }
 
 /// The controller process on one link.
-fn run_on<L: Link<RotorCommand, StateMsg>>(
+fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
     link: L,
-    ctl: &Controller,
+    ctl: &mut C,
     opts: &ControllerNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
@@ -342,7 +352,7 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
     })
 }
 
-impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
+impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
     /// Waits until a plant publishes States; false if a signal came first.
     fn wait_for_plant(&mut self) -> Result<bool, ControllerNodeError> {
         let start = monotonic_ns();
@@ -375,8 +385,7 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
     /// Computes and sends the command answering `s`, read at `read_ns`.
     #[inline]
     fn answer(&mut self, s: &StateMsg, read_ns: u64) -> Result<(), ControllerNodeError> {
-        let r = self.ctl.reference().sample(s.sim_time);
-        let cmd = self.ctl.step_with(&r, &s.x, &s.omega);
+        let cmd = self.ctl.step(s.sim_time, &s.x, &s.omega);
         let written_ns = monotonic_ns();
         let compute_ns = written_ns - read_ns;
         let mut f = 0;
@@ -402,12 +411,16 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
             self.link.wake_peer()?;
         }
         if let Some(rows) = &mut self.rows {
+            let reference = self
+                .ctl
+                .reference(s.sim_time)
+                .map_or([f64::NAN; 4], |r| [r.p[0], r.p[1], r.p[2], r.psi]);
             rows.push(
                 self.seq,
                 RunRow {
                     t: s.sim_time,
                     state: s.x,
-                    reference: [r.p[0], r.p[1], r.p[2], r.psi],
+                    reference,
                     u: cmd.requested,
                     w: cmd.omega,
                 },

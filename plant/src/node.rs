@@ -136,6 +136,16 @@ pub enum PlantNodeError {
     },
 }
 
+impl hil_common::ipc::ContractBreach for PlantNodeError {
+    fn breaks_contract(&self) -> bool {
+        match self {
+            PlantNodeError::Ipc(e) => e.breaks_contract(),
+            PlantNodeError::Link(e) => e.breaks_contract(),
+            _ => false,
+        }
+    }
+}
+
 /// What the plant reports at the end of its run.
 #[derive(Debug, Clone)]
 pub struct PlantReport {

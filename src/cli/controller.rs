@@ -1,17 +1,21 @@
-//! `hil controller`: the controller process.
+//! `hil controller`: the controller process, flying one of the paper's laws; and
+//! [`controller_main`], the same process around a user's own [`Controller`].
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::time::Duration;
 
-use clap::Args;
+use clap::{Args, CommandFactory, FromArgMatches, Parser};
 use hil_common::log_writer::LogOptions;
 use hil_common::shutdown::Shutdown;
+use hil_controller::Controller;
 use hil_controller::node::{self, ControllerNodeOptions, default_state_timeout};
 
-use super::flight_args::FlightArgs;
+use super::flight_args::{CourseArgs, LawArg};
 use super::process_args::{EventsArgs, RtArgs, RunArgs, seconds};
 use super::report::{controller_json, loop_table};
 use super::{Failure, input, runtime};
+use crate::sim::Course;
 
 /// Run the controller process: the law answering every State of the plant with a
 /// RotorCommand over iceoryx2 shared memory.
@@ -22,8 +26,19 @@ use super::{Failure, input, runtime};
     hil controller --law fl --sync triggered --wait spin --cpu 1 --json\n  \
     hil controller --sync lockstep --out seen.csv   # what the controller saw and sent")]
 pub struct ControllerArgs {
+    /// Control law.
+    #[arg(long, value_enum, default_value = "lqr")]
+    pub law: LawArg,
     #[command(flatten)]
-    pub flight: FlightArgs,
+    pub process: ControllerProcessArgs,
+}
+
+/// Every option of a controller process but the law: `hil controller`'s, and those of a user's
+/// own controller program built on [`controller_main`].
+#[derive(Debug, Args)]
+pub struct ControllerProcessArgs {
+    #[command(flatten)]
+    pub course: CourseArgs,
     #[command(flatten)]
     pub run: RunArgs,
     #[command(flatten)]
@@ -43,53 +58,125 @@ pub struct ControllerArgs {
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
     pub decimate: u64,
     /// Print only the figures, as one JSON object.
-    #[arg(long)]
+    #[arg(long, env = "HIL_JSON", value_parser = clap::builder::FalseyValueParser::new())]
     pub json: bool,
 }
 
-pub fn options(
-    args: &ControllerArgs,
-) -> Result<(hil_controller::Controller, ControllerNodeOptions), Failure> {
-    let flight = args.flight.flight()?;
-    let controller = flight.controller().map_err(input)?;
-    let wait = args.run.pace.wait.into();
-    let state_timeout = match args.state_timeout {
-        Some(s) => Duration::from_secs_f64(s),
-        None => default_state_timeout(&flight.timing),
-    };
-    let opts = ControllerNodeOptions {
-        topics: args.run.topics(),
-        ipc: args.run.ipc(),
-        transport: args.run.transport(),
-        sync: args.run.pace.sync.into(),
-        wait,
-        rt: args.rt.request(
+impl ControllerProcessArgs {
+    /// The node's options for the course `course`.
+    pub fn options(&self, course: &Course) -> ControllerNodeOptions {
+        let wait = self.run.pace.wait.into();
+        let state_timeout = match self.state_timeout {
+            Some(s) => Duration::from_secs_f64(s),
+            None => default_state_timeout(&course.timing),
+        };
+        ControllerNodeOptions {
+            topics: self.run.topics(),
+            ipc: self.run.ipc(),
+            transport: self.run.transport(),
+            sync: self.run.pace.sync.into(),
             wait,
-            args.run.pace.sync != super::process_args::SyncArg::Lockstep,
-        ),
-        timing: flight.timing,
-        state_timeout,
-        peer_timeout: args.run.pace.peer_timeout(),
-        export_histograms: args.run.pace.histograms,
-        log: args.out.clone().map(|path| LogOptions {
-            path,
-            decimate: args.decimate,
-        }),
-    };
-    Ok((controller, opts))
+            rt: self.rt.request(
+                wait,
+                self.run.pace.sync != super::process_args::SyncArg::Lockstep,
+            ),
+            timing: course.timing,
+            state_timeout,
+            peer_timeout: self.run.pace.peer_timeout(),
+            export_histograms: self.run.pace.histograms,
+            log: self.out.clone().map(|path| LogOptions {
+                path,
+                decimate: self.decimate,
+            }),
+        }
+    }
+
+    /// Runs `ctl` as the controller process; how its run ended.
+    pub fn run<C: Controller>(&self, course: &Course, ctl: &mut C) -> Result<String, Failure> {
+        let opts = self.options(course);
+        opts.ipc.config().map_err(input)?;
+        let shutdown = Shutdown::on_signals().map_err(runtime)?;
+        let report = node::run(ctl, &opts, &shutdown).map_err(super::node_failure)?;
+        if self.json {
+            let v = controller_json(ctl.name(), &report);
+            super::stdout::json(&v)?;
+        } else {
+            super::stdout::print(&loop_table(&[("controller", &report.process)]))?;
+        }
+        Ok(report.process.ended)
+    }
 }
 
 /// Runs the controller; how its run ended.
 pub fn run(args: ControllerArgs) -> Result<String, Failure> {
-    let (controller, opts) = options(&args)?;
-    opts.ipc.config().map_err(input)?;
-    let shutdown = Shutdown::on_signals().map_err(runtime)?;
-    let report = node::run(&controller, &opts, &shutdown).map_err(runtime)?;
-    if args.json {
-        let v = controller_json(controller.kind().name(), &report);
-        super::stdout::json(&v)?;
-    } else {
-        super::stdout::print(&loop_table(&[("controller", &report.process)]))?;
+    let course = args.process.course.course()?;
+    let flight = crate::sim::Flight {
+        law: args.law.into(),
+        reference: course.reference.clone(),
+        timing: course.timing,
+        config: course.config.clone(),
+    };
+    let mut controller = flight.controller().map_err(input)?;
+    args.process.run(&course, &mut controller)
+}
+
+/// The command line of a user's controller program: [`ControllerProcessArgs`].
+#[derive(Debug, Parser)]
+struct UserControllerCli {
+    #[command(flatten)]
+    process: ControllerProcessArgs,
+}
+
+/// The `main` of a user's own controller program: parses the options of `hil controller` (but
+/// `--law`), each also from its environment variable (`HIL_RUN_ID`, `HIL_SYNC`, ...: what
+/// `hil run --controller-cmd` passes, see docs/contract.md), builds the controller with `make`
+/// from the course (reference, timing, configuration) and runs it as the controller process,
+/// with its events, report and exit codes (2 for bad input, from `make` too).
+///
+/// ```no_run
+/// use hil_controller::{Command, Controller};
+/// use hil_plant::{RotorSpeeds, State};
+///
+/// struct Hover(f64);
+/// impl Controller for Hover {
+///     fn name(&self) -> &str { "hover" }
+///     fn step(&mut self, _t: f64, _x: &State, _w: &RotorSpeeds) -> Command {
+///         Command::rotor_speeds([self.0; 4])
+///     }
+/// }
+///
+/// fn main() -> std::process::ExitCode {
+///     hil::controller_main("hover", |course| Ok(Hover(course.config.params.hover_rotor_speed())))
+/// }
+/// ```
+pub fn controller_main<C, F>(program: &'static str, make: F) -> ExitCode
+where
+    C: Controller,
+    F: FnOnce(&Course) -> anyhow::Result<C>,
+{
+    let command = UserControllerCli::command()
+        .name(program)
+        .bin_name(program)
+        .version(None::<&str>)
+        .about(format!(
+            "{program}: a controller process of the hil rig, with the options of `hil controller`"
+        ));
+    let cli = match command
+        .try_get_matches()
+        .and_then(|m| UserControllerCli::from_arg_matches(&m))
+    {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
+    super::init_logging();
+    let args = cli.process;
+    let outcome = super::process("controller", &args.events.clone(), || {
+        let course = args.course.course()?;
+        let mut ctl = make(&course).map_err(input)?;
+        args.run(&course, &mut ctl)
+    });
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(failure) => failure.report(),
     }
-    Ok(report.process.ended)
 }

@@ -2,10 +2,10 @@
 
 use std::path::PathBuf;
 
+use crate::config::Config;
+use crate::sim::{Course, Flight, Timing};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use hil::config::Config;
-use hil::sim::{Flight, Timing};
 use hil_controller::{LawKind, Reference};
 
 use super::{Failure, input};
@@ -43,12 +43,22 @@ pub struct FlightArgs {
     /// Control law.
     #[arg(long, value_enum, default_value = "lqr")]
     pub law: LawArg,
+    #[command(flatten)]
+    pub course: CourseArgs,
+}
+
+/// The flight but the law: what every process of a run takes, a user's own controller too.
+/// Each option may also come from its environment variable (`hil run --controller-cmd` passes
+/// them so).
+#[derive(Debug, Clone, Args)]
+pub struct CourseArgs {
     /// `paper` (quintic segments through the paper's waypoints), `paper-step`, or a CSV file of
     /// waypoints `t,x,y,z,psi` joined by the same quintic.
     #[arg(
         long,
         default_value = "paper",
-        value_name = "paper|paper-step|FILE.csv"
+        value_name = "paper|paper-step|FILE.csv",
+        env = "HIL_REFERENCE"
     )]
     pub reference: String,
     /// Flight duration (s).
@@ -56,7 +66,8 @@ pub struct FlightArgs {
         long,
         default_value_t = 30.0,
         value_name = "S",
-        allow_hyphen_values = true
+        allow_hyphen_values = true,
+        env = "HIL_DURATION"
     )]
     pub duration: f64,
     /// Plant integration rate (Hz); the RK4 step is its inverse.
@@ -64,7 +75,8 @@ pub struct FlightArgs {
         long,
         default_value_t = 1000.0,
         value_name = "HZ",
-        allow_hyphen_values = true
+        allow_hyphen_values = true,
+        env = "HIL_PLANT_RATE"
     )]
     pub plant_rate: f64,
     /// Control rate (Hz); must divide the plant rate (zero-order hold in between).
@@ -72,20 +84,19 @@ pub struct FlightArgs {
         long,
         default_value_t = 1000.0,
         value_name = "HZ",
-        allow_hyphen_values = true
+        allow_hyphen_values = true,
+        env = "HIL_CONTROL_RATE"
     )]
     pub control_rate: f64,
     /// TOML file overriding Table I, the disturbances, the weights and the gains.
-    #[arg(long, value_name = "FILE.toml")]
+    #[arg(long, value_name = "FILE.toml", env = "HIL_CONFIG")]
     pub config: Option<PathBuf>,
 }
 
-impl FlightArgs {
+impl CourseArgs {
     /// The same options as arguments, for a supervisor to pass on.
     pub fn to_args(&self) -> Vec<String> {
         let mut v: Vec<String> = vec![
-            "--law".into(),
-            law_name(self.law).into(),
             "--reference".into(),
             self.reference.clone(),
             "--duration".into(),
@@ -101,19 +112,53 @@ impl FlightArgs {
         v
     }
 
-    /// The flight these options describe; every refusal is bad input.
-    pub fn flight(&self) -> Result<Flight, Failure> {
+    /// The same options as the environment variables they may come from, for a program of the
+    /// user's that is not ours (`hil run --controller-cmd`).
+    pub fn to_env(&self) -> Vec<(&'static str, String)> {
+        let mut v = vec![
+            ("HIL_REFERENCE", self.reference.clone()),
+            ("HIL_DURATION", self.duration.to_string()),
+            ("HIL_PLANT_RATE", self.plant_rate.to_string()),
+            ("HIL_CONTROL_RATE", self.control_rate.to_string()),
+        ];
+        if let Some(c) = &self.config {
+            v.push(("HIL_CONFIG", c.display().to_string()));
+        }
+        v
+    }
+
+    /// The course these options describe; every refusal is bad input.
+    pub fn course(&self) -> Result<Course, Failure> {
         let config = Config::load(self.config.as_deref()).map_err(input)?;
         let reference = Reference::parse(&self.reference)
             .with_context(|| format!("--reference {}", self.reference))
             .map_err(input)?;
         let timing =
             Timing::new(self.plant_rate, self.control_rate, self.duration).map_err(input)?;
-        Ok(Flight {
-            law: self.law.into(),
+        Ok(Course {
             reference,
             timing,
             config,
+        })
+    }
+}
+
+impl FlightArgs {
+    /// The same options as arguments, for a supervisor to pass on.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v: Vec<String> = vec!["--law".into(), law_name(self.law).into()];
+        v.extend(self.course.to_args());
+        v
+    }
+
+    /// The flight these options describe; every refusal is bad input.
+    pub fn flight(&self) -> Result<Flight, Failure> {
+        let c = self.course.course()?;
+        Ok(Flight {
+            law: self.law.into(),
+            reference: c.reference,
+            timing: c.timing,
+            config: c.config,
         })
     }
 }

@@ -3,8 +3,8 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use crate::config::Config;
 use clap::Args;
-use hil::config::Config;
 use hil_controller::gains::GainsReport;
 use hil_controller::{Design, LawKind};
 use hil_plant::state::STATE_NAMES;

@@ -4,7 +4,8 @@ mod bench;
 mod bridge;
 mod clean;
 mod contract;
-mod controller;
+pub mod controller;
+mod controller_cmd;
 mod exe;
 mod flight_args;
 mod gains;
@@ -45,6 +46,41 @@ enum Command {
     Contract(contract::ContractArgs),
 }
 
+/// The `hil` binary: parses its arguments, sets up the human log, runs the subcommand.
+pub fn main() -> ExitCode {
+    let args = Cli::parse();
+    init_logging();
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(failure) => failure.report(),
+    }
+}
+
+/// The human log on stderr (`RUST_LOG`, default `info`), colored on a terminal only.
+pub fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+}
+
+/// A process node's error: a service a peer made against the contract is bad input (exit 2);
+/// anything else a failure while running.
+fn node_failure<E>(e: E) -> Failure
+where
+    E: std::error::Error + Send + Sync + 'static + hil_common::ipc::ContractBreach,
+{
+    if e.breaks_contract() {
+        input(e)
+    } else {
+        runtime(e)
+    }
+}
+
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Sim(args) => sim::run(args),
@@ -57,9 +93,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             bridge::run_vehicle(args)
         }),
         Command::Plant(args) => process("plant", &args.events.clone(), || plant::run(args)),
-        Command::Controller(args) => {
-            process("controller", &args.events.clone(), || controller::run(args))
-        }
+        Command::Controller(args) => process("controller", &args.process.events.clone(), || {
+            controller::run(args)
+        }),
         Command::Gains(args) => gains::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Soak(args) => soak::run(args),
@@ -70,7 +106,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
 
 /// Runs a process of the rig with its events output open, and ends that output with a record
 /// of how the run ended (or the error it failed with), for whoever supervises it.
-fn process(
+pub(crate) fn process(
     role: &'static str,
     events: &process_args::EventsArgs,
     run: impl FnOnce() -> Result<String, Failure>,

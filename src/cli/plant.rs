@@ -108,7 +108,7 @@ pub fn run(args: PlantArgs) -> Result<String, Failure> {
     let opts = options(&args)?;
     opts.ipc.config().map_err(input)?;
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
-    let report = node::run(&opts, &shutdown).map_err(runtime)?;
+    let report = node::run(&opts, &shutdown).map_err(super::node_failure)?;
     if args.json {
         super::stdout::json(&plant_json(&report))?;
     } else {

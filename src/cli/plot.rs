@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
+use crate::runlog;
 use clap::Args;
-use hil::runlog;
 
 use super::{Failure, input, runtime};
 
@@ -26,5 +26,5 @@ pub struct PlotArgs {
 pub fn run(args: PlotArgs) -> Result<(), Failure> {
     let rows = runlog::read_file(&args.log).map_err(input)?;
     let title = args.title.unwrap_or_else(|| args.log.display().to_string());
-    hil::plot::plot_run(&rows, &title, &args.out).map_err(runtime)
+    crate::plot::plot_run(&rows, &title, &args.out).map_err(runtime)
 }

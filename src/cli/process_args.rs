@@ -96,13 +96,13 @@ pub fn seconds(s: &str) -> Result<f64, String> {
 #[derive(Debug, Clone, Args)]
 pub struct DomainArgs {
     /// The run's topics are `hil/<RUN_ID>/state` and `hil/<RUN_ID>/rotor_cmd`.
-    #[arg(long, default_value = "default", value_parser = run_id)]
+    #[arg(long, default_value = "default", value_parser = run_id, env = "HIL_RUN_ID")]
     pub run_id: RunId,
     /// iceoryx2 file prefix (its domain): runs with different prefixes never meet.
-    #[arg(long, default_value = DEFAULT_PREFIX, value_name = "PREFIX")]
+    #[arg(long, default_value = DEFAULT_PREFIX, value_name = "PREFIX", env = "HIL_IOX2_PREFIX")]
     pub iox2_prefix: String,
     /// iceoryx2 folder (default: iceoryx2's own, /tmp/iceoryx2).
-    #[arg(long, value_name = "DIR", value_parser = iox2_root)]
+    #[arg(long, value_name = "DIR", value_parser = iox2_root, env = "HIL_IOX2_ROOT")]
     pub iox2_root: Option<String>,
 }
 
@@ -129,6 +129,17 @@ impl DomainArgs {
         }
         v
     }
+    /// The same options as the environment variables they may come from.
+    pub fn to_env(&self) -> Vec<(&'static str, String)> {
+        let mut v = vec![
+            ("HIL_RUN_ID", self.run_id.to_string()),
+            ("HIL_IOX2_PREFIX", self.iox2_prefix.clone()),
+        ];
+        if let Some(root) = &self.iox2_root {
+            v.push(("HIL_IOX2_ROOT", root.clone()));
+        }
+        v
+    }
 }
 
 /// How a process's loop keeps time with its peer: the same for both ends of a run, whatever
@@ -136,16 +147,16 @@ impl DomainArgs {
 #[derive(Debug, Clone, Args)]
 pub struct LoopArgs {
     /// How the plant and the controller keep time with each other.
-    #[arg(long, value_enum, default_value = "free")]
+    #[arg(long, value_enum, default_value = "free", env = "HIL_SYNC")]
     pub sync: SyncArg,
     /// How a loop waits for its next deadline (and, in lockstep, for its peer).
-    #[arg(long, value_enum, default_value = "hybrid")]
+    #[arg(long, value_enum, default_value = "hybrid", env = "HIL_WAIT")]
     pub wait: WaitArg,
     /// Put every histogram whole (HdrHistogram V2, base64) into the JSON report, for `hil bench`.
-    #[arg(long, hide = true)]
+    #[arg(long, hide = true, env = "HIL_HISTOGRAMS", value_parser = clap::builder::FalseyValueParser::new())]
     pub histograms: bool,
     /// How long to wait for the peer process to appear (s).
-    #[arg(long, default_value = "30", value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
+    #[arg(long, default_value = "30", value_name = "S", value_parser = seconds, allow_hyphen_values = true, env = "HIL_PEER_TIMEOUT")]
     pub peer_timeout: f64,
 }
 
@@ -170,6 +181,18 @@ impl LoopArgs {
             v.push("--histograms".into());
         }
         v
+    }
+    /// The same options as the environment variables they may come from.
+    pub fn to_env(&self) -> Vec<(&'static str, String)> {
+        vec![
+            ("HIL_SYNC", self.sync_name().into()),
+            ("HIL_WAIT", WaitStrategy::from(self.wait).to_string()),
+            ("HIL_PEER_TIMEOUT", self.peer_timeout.to_string()),
+            (
+                "HIL_HISTOGRAMS",
+                if self.histograms { "1" } else { "0" }.into(),
+            ),
+        ]
     }
 }
 

@@ -15,6 +15,7 @@ use hil_common::supervisor::{ChildSpec, Finished, StderrTo, Supervisor};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 
+use super::controller_cmd::ControllerCmd;
 use super::flight_args::FlightArgs;
 use super::plant::FailsafeArg;
 use super::process_args::{RunArgs, seconds};
@@ -28,7 +29,8 @@ use super::{Failure, input, runtime};
 #[command(after_help = "Examples:\n  \
     hil run                                       # lqr, paper reference, free real time, 30 s\n  \
     hil run --sync lockstep --wait spin --cpus 0,1 --out run.csv\n  \
-    hil run --law fl --sync triggered --plot fl.png --json")]
+    hil run --law fl --sync triggered --plot fl.png --json\n  \
+    hil run --sync lockstep --controller-cmd \"target/venv/bin/python examples/python/lqr.py\"")]
 pub struct RunCmdArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -56,6 +58,13 @@ pub struct RunCmdArgs {
     /// What the plant's rotors do in failsafe.
     #[arg(long, value_enum, default_value = "hold")]
     pub failsafe: FailsafeArg,
+    /// Start this program (a command line, split as a shell would) as the controller instead of
+    /// `hil controller`: a controller of the user's in any language, that joins the run through
+    /// the environment variables of docs/contract.md (HIL_RUN_ID, HIL_IOX2_PREFIX,
+    /// HIL_IOX2_ROOT, HIL_SYNC, HIL_WAIT, HIL_DURATION, HIL_PLANT_RATE, HIL_CONTROL_RATE, ...),
+    /// the same ones `hil controller`'s options read.
+    #[arg(long, value_name = "CMD", value_parser = super::controller_cmd::controller_cmd, conflicts_with_all = ["law", "state_timeout"])]
+    pub controller_cmd: Option<super::controller_cmd::ControllerCmd>,
     /// The controller's stale-State timeout (s); see `hil controller --help`.
     #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub state_timeout: Option<f64>,
@@ -103,6 +112,72 @@ fn report(f: &Finished) -> Option<Value> {
     serde_json::from_slice(&f.stdout).ok()
 }
 
+/// How the user's controller program is started: its own command line, the run's options in
+/// the environment (and `HIL_EVENTS` from the supervisor), on the controller's CPU if pinned.
+fn external_spec(cmd: &ControllerCmd, a: &RunCmdArgs, bar: &ProgressBar) -> ChildSpec {
+    let b = bar.clone();
+    let mut spec = ChildSpec::new("controller", &cmd.program, &cmd.args).stderr(StderrTo::Forward(
+        Box::new(move |line| b.suspend(|| eprintln!("[controller] {line}"))),
+    ));
+    for (k, v) in external_env(&a.flight.course, &a.run.domain, &a.run.pace) {
+        spec = spec.env(k, v);
+    }
+    if let Some((_, c)) = a.cpus {
+        spec = spec.pinned(c, None);
+    }
+    spec
+}
+
+/// The environment of a user's controller program: where and how to fly, and that a JSON
+/// report on stdout is welcome (`HIL_JSON=1`).
+pub fn external_env(
+    course: &super::flight_args::CourseArgs,
+    domain: &super::process_args::DomainArgs,
+    pace: &super::process_args::LoopArgs,
+) -> Vec<(&'static str, String)> {
+    let mut env = domain.to_env();
+    env.extend(pace.to_env());
+    env.extend(course.to_env());
+    env.push(("HIL_JSON", "1".into()));
+    env
+}
+
+/// The controller column of a program that printed no report of ours: what its events said
+/// (the last status, how it ended), and where it came from.
+pub fn external_figures(f: &Finished, cmd: &ControllerCmd, sync: &str, wait: &str) -> Value {
+    use hil_common::events::EventKind;
+    let mut v = serde_json::json!({
+        "pid": f.pid,
+        "sync": sync,
+        "wait": wait,
+        "controller_cmd": cmd.line,
+    });
+    if let Some(EventKind::Status(s)) = f
+        .events
+        .iter()
+        .rev()
+        .map(|e| &e.kind)
+        .find(|k| matches!(k, EventKind::Status(_)))
+    {
+        v["steps"] = s.steps.into();
+        v["overruns"] = s.overruns.into();
+        v["late_states"] = s.late.into();
+        v["stale_states"] = s.stale.into();
+        v["rejected_samples"] = s.rejected.into();
+        v["longest_gap_ns"] = s.longest_gap_ns.into();
+    }
+    if let Some(EventKind::Ended { how, .. }) = f
+        .events
+        .iter()
+        .rev()
+        .map(|e| &e.kind)
+        .find(|k| matches!(k, EventKind::Ended { .. }))
+    {
+        v["ended"] = how.clone().into();
+    }
+    v
+}
+
 /// The arguments both children get: the flight and the run.
 fn common_args(a: &RunCmdArgs) -> Vec<String> {
     let mut v = a.flight.to_args();
@@ -118,11 +193,28 @@ fn common_args(a: &RunCmdArgs) -> Vec<String> {
     v
 }
 
+/// The law's name, or `external` for a controller program of the user's.
+fn law_label(a: &RunCmdArgs) -> &'static str {
+    if a.controller_cmd.is_some() {
+        "external"
+    } else {
+        super::flight_args::law_name(a.flight.law)
+    }
+}
+
 pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     // Refuse bad options here, once, with exit code 2, before any process starts.
     let flight = args.flight.flight()?;
     flight.controller().map_err(input)?;
     let config = args.run.ipc().config().map_err(input)?;
+    if args.controller_cmd.is_some()
+        && args.run.carrier.transport != super::process_args::TransportArg::Iceoryx2
+    {
+        return Err(input(anyhow!(
+            "--controller-cmd: a controller program joins over iceoryx2 only (the contract); \
+             leave --transport at iceoryx2"
+        )));
+    }
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
 
     let temp_log = (args.plot.is_some() && args.out.is_none())
@@ -167,7 +259,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     );
     bar.set_message(format!(
         "{} {}",
-        super::flight_args::law_name(args.flight.law),
+        law_label(&args),
         args.run.pace.sync_name()
     ));
 
@@ -175,9 +267,11 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     let plant = sup
         .spawn(spec("plant", &plant_args, &bar)?)
         .map_err(runtime)?;
-    let ctl = sup
-        .spawn(spec("controller", &ctl_args, &bar)?)
-        .map_err(runtime)?;
+    let ctl_spec = match &args.controller_cmd {
+        Some(cmd) => external_spec(cmd, &args, &bar),
+        None => spec("controller", &ctl_args, &bar)?,
+    };
+    let ctl = sup.spawn(ctl_spec).map_err(runtime)?;
     // Watches the State topic for the progress bar; a third reader the loops never wait for.
     // Not flat out: a flight of a fraction of a second needs no bar, and every extra reader
     // costs the publisher a little on each sample.
@@ -262,24 +356,45 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     if let Some(msg) = failed {
         return Err(runtime(anyhow!(msg)));
     }
+    let cv = match (&args.controller_cmd, cv) {
+        // A report of ours (the program is built on `hil::controller_main`, or says the same).
+        (Some(cmd), Some(cv)) if cv["processes"]["controller"].is_object() => {
+            let mut cv = cv;
+            cv["processes"]["controller"]["controller_cmd"] = cmd.line.clone().into();
+            Some(cv)
+        }
+        (Some(cmd), _) => Some(
+            serde_json::json!({ "processes": { "controller": external_figures(
+            &cf,
+            cmd,
+            args.run.pace.sync_name(),
+            &hil_common::pacer::WaitStrategy::from(args.run.pace.wait).to_string(),
+        ) } }),
+        ),
+        (None, cv) => cv,
+    };
     let (Some(mut pv), Some(cv)) = (pv, cv) else {
         return Err(runtime(anyhow!(
             "a process ended without its report (was it killed?)"
         )));
     };
     pv["processes"]["controller"] = cv["processes"]["controller"].clone();
+    if let Some(cmd) = &args.controller_cmd {
+        pv["law"] = cv["law"].as_str().unwrap_or("external").into();
+        pv["controller_cmd"] = cmd.line.clone().into();
+    }
 
     if let (Some(png), Some(path)) = (&args.plot, &log) {
-        let rows = hil::runlog::read_file(path).map_err(runtime)?;
+        let rows = crate::runlog::read_file(path).map_err(runtime)?;
         let title = format!(
             "{} · {} · two processes, {} · plant {} Hz / control {} Hz",
-            super::flight_args::law_name(args.flight.law),
+            law_label(&args),
             flight.reference.name(),
             args.run.pace.sync_name(),
             flight.timing.plant_rate_hz,
             flight.timing.control_rate_hz
         );
-        hil::plot::plot_run(&rows, &title, png).map_err(runtime)?;
+        crate::plot::plot_run(&rows, &title, png).map_err(runtime)?;
     }
     if let Some(t) = &temp_log {
         let _ = std::fs::remove_file(t);

@@ -2,10 +2,10 @@
 
 use std::path::PathBuf;
 
+use crate::runlog;
+use crate::sim::{self, SimSummary};
 use anyhow::Context;
 use clap::Args;
-use hil::runlog;
-use hil::sim::{self, SimSummary};
 
 use super::flight_args::FlightArgs;
 use super::{Failure, input, runtime};
@@ -46,7 +46,7 @@ pub fn run(args: SimArgs) -> Result<(), Failure> {
             "{} · {} reference · plant {} Hz / control {} Hz",
             s.law, s.reference, s.plant_rate_hz, s.control_rate_hz
         );
-        hil::plot::plot_run(&outcome.rows, &title, path)
+        crate::plot::plot_run(&outcome.rows, &title, path)
             .with_context(|| format!("--plot {}", path.display()))
             .map_err(runtime)?;
     }
