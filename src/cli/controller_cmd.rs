@@ -68,6 +68,10 @@ mod tests {
         ] {
             assert!(controller_cmd(bad).is_err(), "{bad:?}");
         }
-        assert!(controller_cmd("/etc/hostname").is_err(), "not executable");
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain.txt");
+        std::fs::write(&plain, "not a program").unwrap();
+        let line = plain.display().to_string();
+        assert!(controller_cmd(&line).is_err(), "not executable");
     }
 }
