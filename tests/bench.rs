@@ -114,9 +114,9 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
     assert_eq!(v["ratios"].as_array().unwrap().len(), 2);
     let files = std::fs::read_dir(&hgrm).unwrap().count();
     // Per case: the controller's compute, gap between States, wake-up lateness, period and step
-    // time, and the plant's latency, gap between commands, wake-up lateness, period and step
-    // time; then the two floors.
-    assert_eq!(files, 3 * 10 + 2, "one .hgrm per histogram");
+    // time, and the plant's latency, the controller's compute as its commands say, gap between
+    // commands, wake-up lateness, period and step time; then the two floors.
+    assert_eq!(files, 3 * 11 + 2, "one .hgrm per histogram");
     let text = std::fs::read_to_string(hgrm.join("floor--iceoryx2_round_trip_ns.hgrm")).unwrap();
     assert!(text.starts_with("       Value     Percentile TotalCount 1/(1-Percentile)"));
     assert!(text.contains("Total count"));

@@ -42,6 +42,10 @@ pub struct ProcessFigures {
     /// Plant: State published → the RotorCommand answering it received.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub latency_ns: Option<LatencySummary>,
+    /// Plant: the `compute_ns` of the commands it took, as the controller measured it (any
+    /// controller, in any language, fills it in).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller_compute_ns: Option<LatencySummary>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stale_commands: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]

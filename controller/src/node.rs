@@ -302,6 +302,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         step_ns: step.summary(),
         compute_ns: Some(lp.compute.summary()),
         latency_ns: None,
+        controller_compute_ns: None,
         stale_commands: None,
         stale_states: Some(lp.c.stale),
         late_commands: None,

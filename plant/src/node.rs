@@ -248,6 +248,9 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
     session: u64,
     seq: u64,
     latency: LatencyHistogram,
+    /// The `compute_ns` each applied command says it took: the controller's compute, whatever
+    /// its language, seen from the plant.
+    controller_compute: LatencyHistogram,
     /// Used when no pacer runs (lockstep flat out).
     period: LatencyHistogram,
     step_time: LatencyHistogram,
@@ -354,6 +357,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         session: new_session(),
         seq: 0,
         latency: LatencyHistogram::new(),
+        controller_compute: LatencyHistogram::new(),
         period: LatencyHistogram::new(),
         step_time: LatencyHistogram::new(),
         commands: Freshness::new(),
@@ -398,6 +402,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         step_ns: step.summary(),
         compute_ns: None,
         latency_ns: Some(lp.latency.summary()),
+        controller_compute_ns: Some(lp.controller_compute.summary()),
         stale_commands: Some(lp.c.stale),
         stale_states: None,
         late_commands: Some(lp.commands.late()),
@@ -427,6 +432,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         histograms: opts.export_histograms.then(|| {
             histogram_map(&[
                 ("latency_ns", &lp.latency),
+                ("controller_compute_ns", &lp.controller_compute),
                 ("gap_ns", lp.commands.gaps()),
                 ("wake_late_ns", &ps.wake_late),
                 ("period_ns", period),
@@ -614,6 +620,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                         let now = monotonic_ns();
                         self.latency
                             .record(now.saturating_sub(cmd.state_publish_ns));
+                        self.controller_compute.record(cmd.compute_ns);
                         self.commands.fresh(now);
                         self.apply(&cmd);
                     }
@@ -685,6 +692,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             }
             self.latency
                 .record(now.saturating_sub(cmd.state_publish_ns));
+            self.controller_compute.record(cmd.compute_ns);
             fresh = Some(cmd);
         }
         Ok(fresh)
@@ -769,6 +777,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 if let Waited::Got(cmd) = got {
                     self.latency
                         .record(monotonic_ns().saturating_sub(cmd.state_publish_ns));
+                    self.controller_compute.record(cmd.compute_ns);
                     fresh = Some(cmd);
                 }
             }

@@ -139,6 +139,10 @@ pub fn external_env(
     env.extend(pace.to_env());
     env.extend(course.to_env());
     env.push(("HIL_JSON", "1".into()));
+    // `hil` itself, for a program that asks it something (`hil gains --json`, say).
+    if let Ok(exe) = std::env::current_exe() {
+        env.push(("HIL_EXE", exe.display().to_string()));
+    }
     env
 }
 
