@@ -4,12 +4,28 @@ use serde::Serialize;
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Case {
+    /// One of ours (`lqr`, ...), or `external` (`external-N` when several): a program of the
+    /// user's in the controller's place.
     pub law: String,
     pub sync: String,
     pub wait: String,
     /// `iceoryx2`, `udp` or `uds`; or `bridge`: the plant replaced by `hil bridge` and
     /// `hil vehicle`, MAVLink over UDP on 127.0.0.1 between them (lockstep only).
     pub transport: String,
+    /// The user's controller program (its command line), for an `external` case.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller_cmd: Option<ExternalCmd>,
+}
+
+/// A user's controller program, as `hil bench --controller-cmd` was given it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ExternalCmd {
+    /// As written.
+    pub line: String,
+    #[serde(skip)]
+    pub program: std::path::PathBuf,
+    #[serde(skip)]
+    pub args: Vec<String>,
 }
 
 impl Case {
@@ -47,6 +63,7 @@ pub fn matrix(
                     sync: sync.clone(),
                     wait: wait.clone(),
                     transport: "iceoryx2".into(),
+                    controller_cmd: None,
                 });
             }
         }
@@ -60,6 +77,7 @@ pub fn matrix(
                         sync: sync.clone(),
                         wait: wait.clone(),
                         transport: transport.clone(),
+                        controller_cmd: None,
                     });
                 }
             }
@@ -78,6 +96,7 @@ pub fn with_bridge(mut cases: Vec<Case>, law: &str, waits: &[String]) -> Vec<Cas
             sync: "lockstep".into(),
             wait: wait.clone(),
             transport: "bridge".into(),
+            controller_cmd: None,
         };
         let twin = bridge.on_iceoryx2();
         match cases.iter().position(|c| *c == twin) {
@@ -85,6 +104,36 @@ pub fn with_bridge(mut cases: Vec<Case>, law: &str, waits: &[String]) -> Vec<Cas
             None => {
                 cases.push(twin);
                 cases.push(bridge);
+            }
+        }
+    }
+    cases
+}
+
+/// The cases of users' controller programs: `external/SYNC/WAIT/iceoryx2` for each sync × wait
+/// (`external-N/...` for the N-th program when there are several), after the others, so that
+/// they are measured in the same run as ours.
+pub fn with_external(
+    mut cases: Vec<Case>,
+    programs: &[ExternalCmd],
+    syncs: &[String],
+    waits: &[String],
+) -> Vec<Case> {
+    for (i, cmd) in programs.iter().enumerate() {
+        let law = if programs.len() == 1 {
+            "external".to_owned()
+        } else {
+            format!("external-{}", i + 1)
+        };
+        for sync in syncs {
+            for wait in waits {
+                cases.push(Case {
+                    law: law.clone(),
+                    sync: sync.clone(),
+                    wait: wait.clone(),
+                    transport: "iceoryx2".into(),
+                    controller_cmd: Some(cmd.clone()),
+                });
             }
         }
     }
@@ -115,6 +164,35 @@ mod tests {
             m.last().unwrap().on_iceoryx2().name(),
             "lqr/triggered/spin/iceoryx2"
         );
+    }
+
+    #[test]
+    fn external_programs_get_their_own_cases_named_by_their_place() {
+        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        let cmd = |l: &str| ExternalCmd {
+            line: l.into(),
+            program: l.into(),
+            args: vec![],
+        };
+        let one = with_external(vec![], &[cmd("a")], &s(&["triggered"]), &s(&["spin"]));
+        assert_eq!(one[0].name(), "external/triggered/spin/iceoryx2");
+        let two = with_external(
+            vec![],
+            &[cmd("a"), cmd("b")],
+            &s(&["triggered"]),
+            &s(&["spin", "sleep"]),
+        );
+        let names: Vec<String> = two.iter().map(Case::name).collect();
+        assert_eq!(
+            names,
+            [
+                "external-1/triggered/spin/iceoryx2",
+                "external-1/triggered/sleep/iceoryx2",
+                "external-2/triggered/spin/iceoryx2",
+                "external-2/triggered/sleep/iceoryx2"
+            ]
+        );
+        assert_eq!(two[3].controller_cmd.as_ref().unwrap().line, "b");
     }
 
     #[test]

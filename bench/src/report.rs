@@ -39,6 +39,9 @@ pub struct CaseReport {
     /// `iceoryx2`, `udp`, `uds`, or `bridge` (controller → bridge → MAVLink over UDP → vehicle
     /// and back, lockstep).
     pub transport: String,
+    /// An `external` case: the user's controller program that ran in the controller's place.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller_cmd: Option<String>,
     /// Why the case failed (null if it did not): it then has no figures, and the other cases
     /// were measured all the same.
     pub error: Option<String>,
@@ -131,10 +134,16 @@ impl CaseReport {
     fn of(case: &Case, error: Option<String>, figures: Option<CaseFigures>) -> Self {
         Self {
             name: case.name(),
-            law: case.law.clone(),
+            // Every program of the user's is `external` (its name says which of them).
+            law: if case.controller_cmd.is_some() {
+                "external".into()
+            } else {
+                case.law.clone()
+            },
             sync: case.sync.clone(),
             wait: case.wait.clone(),
             transport: case.transport.clone(),
+            controller_cmd: case.controller_cmd.as_ref().map(|c| c.line.clone()),
             error,
             figures,
         }
@@ -145,8 +154,13 @@ impl CaseFigures {
     fn new(r: &CaseResult) -> Self {
         let p = &r.plant["processes"]["plant"];
         let c = &r.controller["processes"]["controller"];
+        // A program of the user's that printed no report: its steps are the commands the plant
+        // heard from it.
+        let steps = c["steps"]
+            .as_u64()
+            .unwrap_or_else(|| u(&p["controller_compute_ns"]["count"]));
         Self {
-            steps: u(&c["steps"]),
+            steps,
             overruns: u(&c["overruns"]),
             plant_steps: u(&p["steps"]),
             plant_overruns: u(&p["overruns"]),
@@ -439,6 +453,24 @@ pub fn table(r: &BenchReport) -> String {
                 f.latency_ns.p50 as f64 / rt.p50.max(1) as f64,
                 f.latency_ns.p99 as f64 / rt.p99.max(1) as f64
             );
+        }
+    }
+    // One line per program: the law names it in the rows.
+    let external: std::collections::BTreeMap<&str, &str> = r
+        .cases
+        .iter()
+        .filter_map(|c| {
+            let who = c.name.split('/').next().unwrap_or("");
+            c.controller_cmd.as_deref().map(|cmd| (who, cmd))
+        })
+        .collect();
+    if !external.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nexternal controllers (compute: the compute_ns of their commands)"
+        );
+        for (law, cmd) in external {
+            let _ = writeln!(s, "  {law:<36} {cmd}");
         }
     }
     let failed: Vec<&CaseReport> = r.failed().collect();

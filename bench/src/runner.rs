@@ -74,6 +74,18 @@ fn supervise(
     ids: &[ChildId],
     limit: Duration,
 ) -> Result<Vec<Value>, BenchError> {
+    supervise_reports(case, sup, ids, limit, &[])
+}
+
+/// [`supervise`], where the children in `optional` may print no JSON report (a program of the
+/// user's): theirs is `null` then.
+fn supervise_reports(
+    case: &Case,
+    sup: &mut Supervisor,
+    ids: &[ChildId],
+    limit: Duration,
+    optional: &[ChildId],
+) -> Result<Vec<Value>, BenchError> {
     let deadline = Instant::now() + limit;
     let mut failed: Option<(String, String)> = None;
     while failed.is_none() && ids.iter().any(|&id| sup.alive(id)) {
@@ -110,12 +122,15 @@ fn supervise(
     }
     finished
         .iter()
-        .map(|f| {
-            serde_json::from_slice(&f.stdout).map_err(|e| BenchError::Case {
+        .zip(ids)
+        .map(|(f, id)| match serde_json::from_slice(&f.stdout) {
+            Ok(v) => Ok(v),
+            Err(_) if optional.contains(id) => Ok(Value::Null),
+            Err(e) => Err(BenchError::Case {
                 case: case.name(),
                 role: f.role.clone(),
                 message: format!("its report is not JSON: {e}"),
-            })
+            }),
         })
         .collect()
 }
@@ -132,9 +147,15 @@ fn limit(opts: &RunOptions) -> Duration {
 
 /// The options every process of a case takes: the flight and the loop.
 fn common_args(opts: &RunOptions, case: &Case) -> Vec<String> {
+    // The plant only names the law in its summary; an external case's controller is not ours.
+    let law = if case.controller_cmd.is_some() {
+        "lqr".to_owned()
+    } else {
+        case.law.clone()
+    };
     vec![
         "--law".into(),
-        case.law.clone(),
+        law,
         "--duration".into(),
         opts.duration_s.to_string(),
         "--plant-rate".into(),
@@ -211,8 +232,21 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
     };
     let mut sup = Supervisor::new();
     let plant = spawn(&mut sup, command("plant", opts.cpus.0))?;
-    let controller = spawn(&mut sup, command("controller", opts.cpus.1))?;
-    let mut reports = supervise(case, &mut sup, &[plant, controller], limit(opts))?.into_iter();
+    let controller = match &case.controller_cmd {
+        Some(cmd) => spawn(&mut sup, external(opts, case, index, cmd, fifo))?,
+        None => spawn(&mut sup, command("controller", opts.cpus.1))?,
+    };
+    let optional = if case.controller_cmd.is_some() {
+        vec![controller]
+    } else {
+        vec![]
+    };
+    let reports = supervise_reports(case, &mut sup, &[plant, controller], limit(opts), &optional);
+    // A program of the user's may leave last without removing the domain's file.
+    if let Ok(config) = opts.ipc.config() {
+        hil_common::ipc::leave_domain(&config);
+    }
+    let mut reports = reports?.into_iter();
     let (plant, controller) = (
         reports.next().unwrap_or_default(),
         reports.next().unwrap_or_default(),
@@ -224,6 +258,12 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
     if let Some(h) = hist.remove("plant_latency_ns") {
         hist.insert("latency_ns".into(), h);
     }
+    // A program that exports no histogram of its own: its compute as its commands said it.
+    if !hist.contains_key("compute_ns")
+        && let Some(h) = hist.get("plant_controller_compute_ns").cloned()
+    {
+        hist.insert("compute_ns".into(), h);
+    }
     Ok(CaseResult {
         case: case.clone(),
         plant,
@@ -232,6 +272,40 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
         hist,
         fifo,
     })
+}
+
+/// The user's controller program of an external case: its own command line, pinned to the
+/// controller's CPU (and SCHED_FIFO as ours would get it) by the supervisor, told the run
+/// through the environment of docs/contract.md.
+fn external(
+    opts: &RunOptions,
+    case: &Case,
+    index: usize,
+    cmd: &crate::case::ExternalCmd,
+    fifo: bool,
+) -> ChildSpec {
+    let mut spec = ChildSpec::new("controller", &cmd.program, &cmd.args)
+        .pinned(opts.cpus.1, opts.rt_priority.filter(|_| fifo));
+    let mut env: Vec<(&str, String)> = vec![
+        ("HIL_RUN_ID", format!("bench-{index}")),
+        ("HIL_IOX2_PREFIX", opts.ipc.prefix.clone()),
+        ("HIL_SYNC", case.sync.clone()),
+        ("HIL_WAIT", case.wait.clone()),
+        ("HIL_DURATION", opts.duration_s.to_string()),
+        ("HIL_PLANT_RATE", opts.rate_hz.to_string()),
+        ("HIL_CONTROL_RATE", opts.rate_hz.to_string()),
+        ("HIL_PEER_TIMEOUT", PEER_TIMEOUT_S.into()),
+        ("HIL_HISTOGRAMS", "1".into()),
+        ("HIL_JSON", "1".into()),
+        ("HIL_EXE", opts.exe.display().to_string()),
+    ];
+    if let Some(root) = &opts.ipc.root {
+        env.push(("HIL_IOX2_ROOT", root.clone()));
+    }
+    for (k, v) in env {
+        spec = spec.env(k, v);
+    }
+    spec
 }
 
 /// A bridge case: `hil vehicle` listening on UDP 127.0.0.1, `hil bridge` speaking MAVLink to it

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::anyhow;
 use clap::Args;
-use hil_bench::case::{matrix, with_bridge};
+use hil_bench::case::{ExternalCmd, matrix, with_bridge, with_external};
 use hil_bench::runner::RunOptions;
 use hil_bench::{BenchOptions, report};
 use hil_common::ipc::IpcOptions;
@@ -31,7 +31,9 @@ const BASELINES: [&str; 2] = ["udp", "uds"];
     hil bench --quick\n  \
     hil bench --json bench.json --hgrm hgrm/ --plot bench.png\n  \
     hil bench --laws lqr --syncs triggered --waits spin --duration 30 --rt-priority 80\n  \
-    hil bench --bridge --laws lqr --syncs lockstep --waits spin,hybrid --baselines none --duration 100")]
+    hil bench --bridge --laws lqr --syncs lockstep --waits spin,hybrid --baselines none --duration 100\n  \
+    hil bench --laws lqr --syncs triggered --waits spin,sleep --baselines none \\\n    \
+      --controller-cmd \"target/venv/bin/python examples/python/lqr.py\" --controller-cmd ./hover")]
 pub struct BenchArgs {
     /// Laws to measure (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = LAWS.map(String::from), value_parser = one_of(&LAWS))]
@@ -88,6 +90,12 @@ pub struct BenchArgs {
     /// iceoryx2 folder (default: iceoryx2's own, /tmp/iceoryx2).
     #[arg(long, value_name = "DIR", value_parser = super::process_args::iox2_root)]
     pub iox2_root: Option<String>,
+    /// Measure this program (a command line, split as a shell would) in the controller's place
+    /// too, as `hil run --controller-cmd` runs it: cases `external/SYNC/WAIT/iceoryx2` for each
+    /// sync and wait (`external-N/...` for the N-th when given several times), `"law":
+    /// "external"` and `"controller_cmd"` in the JSON; their compute is what their commands say.
+    #[arg(long, value_name = "CMD", value_parser = super::controller_cmd::controller_cmd)]
+    pub controller_cmd: Vec<super::controller_cmd::ControllerCmd>,
     /// UDP ports used from here (two per case).
     #[arg(long, default_value_t = 47900, value_name = "PORT", value_parser = clap::value_parser!(u16).range(1..65535), allow_hyphen_values = true)]
     pub udp_port: u16,
@@ -133,6 +141,16 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         .cloned()
         .collect();
     let mut cases = matrix(&args.laws, &args.syncs, &args.waits, &baselines);
+    let programs: Vec<ExternalCmd> = args
+        .controller_cmd
+        .iter()
+        .map(|c| ExternalCmd {
+            line: c.line.clone(),
+            program: c.program.clone(),
+            args: c.args.clone(),
+        })
+        .collect();
+    cases = with_external(cases, &programs, &args.syncs, &args.waits);
     let bridge_cpus = args.bridge_cpus.unwrap_or((args.cpus.0, args.cpus.0));
     if args.bridge
         && let Some(law) = args.laws.first()
