@@ -756,6 +756,8 @@ enum Kind {
     RunId,
     /// `--iox2-prefix`: 1 to 32 characters of A-Z a-z 0-9 _ -.
     Prefix,
+    /// A command line whose program must exist and be executable.
+    CommandLine,
     /// Exempt: every value is a valid value (the reason is given).
     Exempt(&'static str),
 }
@@ -807,6 +809,7 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--seed", "SEED") => Exempt("every u64 is a seed (clap refuses the rest)"),
         ("--out-dir", "DIR") => OutputDir,
         ("--port", "PORT") => Port,
+        ("--controller-cmd", "CMD") => CommandLine,
         _ => return None,
     })
 }
@@ -1017,6 +1020,24 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
         Kind::Prefix => [
             v("option: wrong type", &["a/b", "", "a b", "ü", "."]),
             vec![("option: out of range", "x".repeat(33), None)],
+        ]
+        .concat(),
+        Kind::CommandLine => [
+            v(
+                "option: wrong type",
+                &[
+                    "",
+                    "   ",
+                    "'unclosed",
+                    "trailing\\",
+                    "no-such-program-hil-xyz",
+                ],
+            ),
+            vec![
+                p("option: no such path", fx.missing("controller")),
+                p("option: not a program", fx.file()),
+                p("option: not a program", fx.folder()),
+            ],
         ]
         .concat(),
         Kind::Exempt(_) => vec![],

@@ -317,3 +317,58 @@ fn a_bench_whose_case_fails_stops_the_others_cleanly_and_leaves_nothing_behind()
     left.extend(in_shm(&prefix));
     assert!(left.is_empty(), "left behind: {left:#?} ({v})");
 }
+
+#[test]
+fn a_controller_program_of_the_user_s_is_measured_beside_ours_as_an_external_case() {
+    let dir = tempfile::tempdir().unwrap();
+    let hover = common::cc_against_ffi(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/c/hover.c"),
+        dir.path(),
+    );
+    let json = dir.path().join("b.json");
+    let d = Domain::new();
+    let o = Command::new(env!("CARGO_BIN_EXE_hil"))
+        .args([
+            "bench",
+            "--laws",
+            "lqr",
+            "--syncs",
+            "triggered",
+            "--waits",
+            "sleep",
+        ])
+        .args(["--baselines", "none", "--duration", "1"])
+        .args(d.args())
+        .arg("--controller-cmd")
+        .arg(&hover)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(out.contains("external/triggered/sleep/iceoryx2"), "{out}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let cases = v["cases"].as_array().unwrap();
+    let names: Vec<&str> = cases.iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "lqr/triggered/sleep/iceoryx2",
+            "external/triggered/sleep/iceoryx2"
+        ]
+    );
+    let ext = &cases[1];
+    assert_eq!(ext["law"], "external");
+    assert_eq!(ext["controller_cmd"], hover.display().to_string().as_str());
+    assert!(ext["error"].is_null(), "{ext}");
+    for h in ["compute_ns", "latency_ns"] {
+        assert!(ext[h]["count"].as_u64().unwrap() > 500, "{h}: {}", ext[h]);
+    }
+    assert!(cases[0].get("controller_cmd").is_none());
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
+}

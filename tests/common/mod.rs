@@ -271,3 +271,90 @@ pub fn kernel_drops(port: u16) -> Option<u64> {
         (cols.get(1) == Some(&local.as_str())).then(|| cols.last().unwrap().parse().unwrap())
     })
 }
+
+/// The tests' Python (`HIL_PYTHON`, else `python3`) as a program to start, once it is known to
+/// have every one of `modules` (see [`python_with`]).
+pub fn python_program(modules: &[&str]) -> String {
+    let _ = python_with(modules);
+    std::env::var(PYTHON_ENV).unwrap_or_else(|_| "python3".into())
+}
+
+/// The folder cargo builds into for this test (`target/debug`): the test binary lives in its
+/// `deps/`.
+pub fn build_dir() -> std::path::PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    exe.parent().and_then(|d| d.parent()).unwrap().to_owned()
+}
+
+/// `artifact` of the workspace package `package`, built now (`cargo build -p PACKAGE`, once per
+/// package and test process): a test that needs another package's library or binary does not
+/// depend on what `cargo test` happened to build before it.
+pub fn built(package: &str, artifact: &str) -> std::path::PathBuf {
+    static DONE: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+    let mut done = DONE.lock().unwrap();
+    if !done.iter().any(|p| p == package) {
+        let o = Command::new(env!("CARGO"))
+            .args(["build", "-p", package])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "cargo build -p {package}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        done.push(package.to_owned());
+    }
+    let path = build_dir().join(artifact);
+    assert!(path.exists(), "{} was not built", path.display());
+    path
+}
+
+/// The C example `examples/c/NAME.c` (or any C file) compiled with the system `cc` against
+/// `libhil_ffi.so` and `ffi/include/hil.h`, into `dir`.
+pub fn cc_against_ffi(source: &std::path::Path, dir: &std::path::Path) -> std::path::PathBuf {
+    let lib = built("hil-ffi", "libhil_ffi.so");
+    let lib_dir = lib.parent().unwrap();
+    let out = dir.join(source.file_stem().unwrap());
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let o = Command::new("cc")
+        .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-O2"])
+        .arg(source)
+        .arg(format!("-I{}", root.join("ffi/include").display()))
+        .arg(format!("-L{}", lib_dir.display()))
+        .arg(format!("-Wl,-rpath,{}", lib_dir.display()))
+        .args(["-lhil_ffi", "-lm", "-o"])
+        .arg(&out)
+        .output()
+        .expect("the system `cc` runs");
+    assert!(
+        o.status.success(),
+        "cc {}: {}",
+        source.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    out
+}
+
+/// The environment a user's controller program reads its run from (docs/contract.md), for a
+/// program started by a test rather than by `hil run`.
+pub fn run_env(
+    d: &Domain,
+    run_id: &str,
+    sync: &str,
+    wait: &str,
+    duration: &str,
+) -> Vec<(String, String)> {
+    [
+        ("HIL_RUN_ID", run_id.to_owned()),
+        ("HIL_IOX2_PREFIX", d.prefix().to_owned()),
+        ("HIL_IOX2_ROOT", format!("{}/", d.root_path().display())),
+        ("HIL_SYNC", sync.to_owned()),
+        ("HIL_WAIT", wait.to_owned()),
+        ("HIL_DURATION", duration.to_owned()),
+        ("HIL_EXE", HIL.to_owned()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_owned(), v))
+    .collect()
+}
