@@ -77,9 +77,8 @@ fn assert_flew_the_paper_free(v: &Value, who: &str) {
         commands,
         "{who}"
     );
-    assert_eq!(
+    assert!(
         v["processes"]["controller"]["controller_cmd"].is_string(),
-        true,
         "{who}"
     );
 }
@@ -218,7 +217,7 @@ fn a_rust_controller_of_the_user_s_flies_the_paper_trajectory_lockstep_and_free_
 #[test]
 fn a_foreign_controller_s_garbage_is_refused_and_counted_and_its_death_is_a_lost_controller() {
     let d = Domain::new();
-    let (mut plant, ev) = d.spawn_with_events(
+    let (plant, ev) = d.spawn_with_events(
         "plant",
         &[
             "--run-id",
