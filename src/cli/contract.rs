@@ -77,30 +77,37 @@ fn text(c: &Contract) -> String {
         let _ = writeln!(s, "  {name:<12} {bit:#06x}");
     }
     let t = &c.topics;
+    let pub_sub = |p: &hil_common::contract::PubSubSettings| {
+        format!(
+            "history {}, buffer {}, borrowed {}, publishers {}, subscribers {}, nodes {}, safe \
+             overflow {}",
+            p.history_size,
+            p.subscriber_max_buffer_size,
+            p.subscriber_max_borrowed_samples,
+            p.max_publishers,
+            p.max_subscribers,
+            p.max_nodes,
+            p.enable_safe_overflow
+        )
+    };
+    let event = |e: &hil_common::contract::EventSettings| {
+        format!(
+            "notifiers {}, listeners {}, nodes {}, largest event id {}",
+            e.max_notifiers, e.max_listeners, e.max_nodes, e.event_id_max_value
+        )
+    };
     let _ = writeln!(s, "\nservices");
     for (name, kind, line) in [
-        (
-            &t.state,
-            "publish-subscribe State",
-            format!("{:?}", c.services.state),
-        ),
-        (
-            &t.state_event,
-            "event",
-            format!("{:?}", c.services.state_event),
-        ),
-        (
-            &t.rotor_cmd,
-            "publish-subscribe RotorCommand",
-            format!("{:?}", c.services.rotor_cmd),
-        ),
+        (&t.state, "State", pub_sub(&c.services.state)),
+        (&t.state_event, "event", event(&c.services.state_event)),
+        (&t.rotor_cmd, "RotorCommand", pub_sub(&c.services.rotor_cmd)),
         (
             &t.rotor_cmd_event,
             "event",
-            format!("{:?}", c.services.rotor_cmd_event),
+            event(&c.services.rotor_cmd_event),
         ),
     ] {
-        let _ = writeln!(s, "  {name:<28} {kind}: {line}");
+        let _ = writeln!(s, "  {name:<28} {kind:<12} {line}");
     }
     s
 }
