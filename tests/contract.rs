@@ -187,7 +187,13 @@ fn a_mirror_that_iceoryx2_refuses_is_explained_with_the_payload_types_of_both_si
         cmd.env(k, v);
     }
     let o = cmd.output().unwrap();
-    kill9(&mut plant);
+    // Stopped as on a signal, so that it leaves its domain clean.
+    // Safety: kill(2) of our own child, not yet reaped.
+    unsafe {
+        libc::kill(plant.id() as i32, libc::SIGTERM);
+    }
+    let _ = plant.wait();
+    assert!(d.leftovers().is_empty(), "left behind: {:?}", d.leftovers());
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     for needle in [
@@ -248,6 +254,82 @@ fn a_plant_refuses_the_service_a_peer_with_another_mirror_made_naming_the_mismat
     }
     assert!(
         !err.contains("IncompatibleTypes"),
+        "a raw iceoryx2 name: {err}"
+    );
+}
+
+#[test]
+fn a_peer_of_another_iceoryx2_version_is_refused_on_both_sides_naming_the_versions() {
+    // hilrig on iceoryx2 0.9.3 refuses to join, before iceoryx2 would.
+    let d = Domain::new();
+    let mut cmd = python_old_iceoryx2();
+    cmd.args(["-c", "import sys, hilrig; sys.exit(hilrig.main(object()))"])
+        .env(
+            "PYTHONPATH",
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python"),
+        );
+    for (k, v) in run_env(&d, "v9", "lockstep", "sleep", "1") {
+        cmd.env(k, v);
+    }
+    let o = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for needle in [
+        "hil contract --json",
+        "iceoryx2 0.10.0 exactly",
+        "iceoryx2 0.9.3",
+    ] {
+        assert!(err.contains(needle), "`{needle}` not in: {err}");
+    }
+    // A raw iceoryx2 0.9.3 peer makes the State service first: the plant cannot read it, and
+    // says why in the contract's terms.
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/mismatched_peer.py");
+    let mut cmd = python_old_iceoryx2();
+    cmd.arg(&script)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    for (k, v) in run_env(&d, "v9", "lockstep", "sleep", "1") {
+        cmd.env(k, v);
+    }
+    let mut peer = cmd.spawn().unwrap();
+    let mut line = String::new();
+    BufReader::new(peer.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert_eq!(
+        line.trim(),
+        "ready",
+        "the iceoryx2 0.9.3 peer did not start"
+    );
+    let o = d
+        .hil(
+            "plant",
+            &[
+                "--run-id",
+                "v9",
+                "--sync",
+                "lockstep",
+                "--peer-timeout",
+                "2",
+            ],
+        )
+        .output()
+        .unwrap();
+    drop(peer.stdin.take());
+    let _ = peer.wait();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for needle in [
+        "`hil/v9/state` does not match the contract",
+        "iceoryx2 0.10.0 (the contract's) cannot read it",
+        "another iceoryx2 version",
+    ] {
+        assert!(err.contains(needle), "`{needle}` not in: {err}");
+    }
+    assert!(
+        !err.contains("ServiceInCorruptedState"),
         "a raw iceoryx2 name: {err}"
     );
 }

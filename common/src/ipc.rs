@@ -320,6 +320,7 @@ fn open_pub_sub<T: Debug + ZeroCopySend + Copy + 'static>(
                 E::PublishSubscribeOpenError(
                     Open::IncompatibleTypes
                     | Open::VersionMismatch
+                    | Open::ServiceInCorruptedState
                     | Open::IncompatibleOverflowBehavior
                     | Open::DoesNotSupportRequestedMinBufferSize
                     | Open::DoesNotSupportRequestedMinHistorySize
@@ -348,6 +349,7 @@ fn explain_pub_sub<T: ZeroCopySend>(
     name: &str,
     err: &impl Debug,
 ) -> String {
+    tracing::debug!("iceoryx2 refused `{name}`: {err:?}");
     use iceoryx2::service::Service as _;
     use iceoryx2::service::messaging_pattern::MessagingPattern;
     use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as StaticPattern;
@@ -359,11 +361,12 @@ fn explain_pub_sub<T: ZeroCopySend>(
     };
     let details = match ipc::Service::details(service, config, MessagingPattern::PublishSubscribe) {
         Ok(Some(d)) => d,
-        // A service of another iceoryx2 version may not even read back.
+        // A service of another iceoryx2 version does not even read back.
         _ => {
             return format!(
-                "it cannot be read with iceoryx2 {} ({err:?}): a peer of another iceoryx2 version \
-                 made it? every peer must use iceoryx2 {}",
+                "iceoryx2 {} (the contract's) cannot read it: a peer of another iceoryx2 version \
+                 made it (every peer must use iceoryx2 {}), or one that crashed while making it \
+                 left it half made (`hil clean` removes what dead nodes left)",
                 contract::iceoryx2_version(),
                 contract::iceoryx2_version()
             );

@@ -272,6 +272,31 @@ pub fn kernel_drops(port: u16) -> Option<u64> {
     })
 }
 
+/// A Python with iceoryx2 0.9.3 (`HIL_PYTHON_OLD_ICEORYX2`): a peer of another iceoryx2 version.
+/// The test fails here, naming how to get it, if it is not there.
+pub fn python_old_iceoryx2() -> Command {
+    const ENV: &str = "HIL_PYTHON_OLD_ICEORYX2";
+    let python = std::env::var(ENV).unwrap_or_else(|_| {
+        panic!(
+            "{ENV} is not set: run the README's test command, which makes \
+             target/venv-old-iceoryx2 (tests/requirements-old-iceoryx2.txt) and sets it"
+        )
+    });
+    let o = Command::new(&python)
+        .args([
+            "-c",
+            "import importlib.metadata as m; print(m.version('iceoryx2'))",
+        ])
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run the Python `{python}` ({ENV}): {e}"));
+    let version = String::from_utf8_lossy(&o.stdout).trim().to_owned();
+    assert!(
+        o.status.success() && version != "0.10.0" && !version.is_empty(),
+        "the Python `{python}` ({ENV}) must have an iceoryx2 other than 0.10.0, it has `{version}`"
+    );
+    Command::new(python)
+}
+
 /// The tests' Python (`HIL_PYTHON`, else `python3`) as a program to start, once it is known to
 /// have every one of `modules` (see [`python_with`]).
 pub fn python_program(modules: &[&str]) -> String {
