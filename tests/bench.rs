@@ -337,7 +337,9 @@ fn a_controller_program_of_the_user_s_is_measured_beside_ours_as_an_external_cas
             "--waits",
             "sleep",
         ])
-        .args(["--baselines", "none", "--duration", "1"])
+        // --quick: the floor is not what this test is about, and a short one spins less beside
+        // the other bench tests.
+        .args(["--baselines", "none", "--quick"])
         .args(d.args())
         .arg("--controller-cmd")
         .arg(&hover)
