@@ -6,6 +6,7 @@ its stdin closes. `hil plant` must then refuse the service, naming the mismatch.
 """
 
 import ctypes
+import gc
 import os
 import sys
 
@@ -55,4 +56,7 @@ service = (
 publisher = service.publisher_builder().create()
 print("ready", flush=True)
 sys.stdin.read()
+# Leave as iceoryx2 wants: the port, then the service and the node (their last reference).
 publisher.delete()
+del service, node
+gc.collect()
