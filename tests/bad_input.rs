@@ -768,6 +768,8 @@ enum Kind {
     RunId,
     /// `--iox2-prefix`: 1 to 32 characters of A-Z a-z 0-9 _ -.
     Prefix,
+    /// A command line whose program must exist and be executable.
+    CommandLine,
     /// Exempt: every value is a valid value (the reason is given).
     Exempt(&'static str),
 }
@@ -819,6 +821,7 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--seed", "SEED") => Exempt("every u64 is a seed (clap refuses the rest)"),
         ("--out-dir", "DIR") => OutputDir,
         ("--port", "PORT") => Port,
+        ("--controller-cmd", "CMD") => CommandLine,
         _ => return None,
     })
 }
@@ -1031,6 +1034,24 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
             vec![("option: out of range", "x".repeat(33), None)],
         ]
         .concat(),
+        Kind::CommandLine => [
+            v(
+                "option: wrong type",
+                &[
+                    "",
+                    "   ",
+                    "'unclosed",
+                    "trailing\\",
+                    "no-such-program-hil-xyz",
+                ],
+            ),
+            vec![
+                p("option: no such path", fx.missing("controller")),
+                p("option: not a program", fx.file()),
+                p("option: not a program", fx.folder()),
+            ],
+        ]
+        .concat(),
         Kind::Exempt(_) => vec![],
     }
 }
@@ -1092,6 +1113,7 @@ fn base_args(sub: &str, fx: &Fixture) -> Option<Base> {
         }),
         "plant" | "controller" => (vec![], peer()),
         "clean" => (vec![], vec![("--json", String::new())]),
+        "contract" => (vec![], vec![("--json", String::new())]),
         "bridge" => (vec![], {
             let mut v = peer();
             v.push(("--link", s("udp://127.0.0.1:9")));
@@ -1199,7 +1221,7 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
         let (args, domain) = invocation(sub, &fx, &options, None, &[]);
         // The base itself is valid: what follows is refused for the one bad value alone.
         let expect = match sub {
-            "sim" | "gains" | "plot" | "run" | "clean" => Expect::Accepted,
+            "sim" | "gains" | "plot" | "run" | "clean" | "contract" => Expect::Accepted,
             _ => Expect::NotRefused,
         };
         if sub != "bench" {
