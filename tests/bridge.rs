@@ -439,6 +439,12 @@ fn a_bridge_waiting_for_its_controller_reads_its_wire_and_counts_what_came() {
             std::thread::sleep(Duration::from_millis(1));
         }
     }
+    // The states come once the bridge has read all the garbage the kernel queued: behind a
+    // full queue they would be dropped too, and a report cannot tell "one state kept" from
+    // "none came".
+    while kernel_queued_bytes(port).expect("the bridge's socket") > 0 {
+        std::thread::sleep(Duration::from_millis(5));
+    }
     let mut vehicle = MavlinkVehicle::new(VehicleConfig::default());
     let states = 5u64;
     for k in 0..states {
@@ -458,9 +464,9 @@ fn a_bridge_waiting_for_its_controller_reads_its_wire_and_counts_what_came() {
     assert_eq!(skipped % 7, 0, "{v}");
     let before = v["states_before_controller"].as_u64().unwrap();
     // The newest state is kept for a controller that never came; the others were dropped.
-    let kept = u64::from(before > 0 || lost < garbage + states);
+    assert_eq!(before, states - 1, "lost {lost}: {v}");
     assert_eq!(
-        skipped / 7 + before + kept,
+        skipped / 7 + before + 1,
         garbage + states - lost,
         "lost {lost}: {v}"
     );

@@ -264,11 +264,24 @@ impl Domain {
 /// The kernel's drop count of the UDP socket bound to 127.0.0.1:`port` (/proc/net/udp, last
 /// column): datagrams that arrived while its receive queue was full. `None` if no such socket.
 pub fn kernel_drops(port: u16) -> Option<u64> {
+    udp_socket_row(port).map(|cols| cols.last().unwrap().parse().unwrap())
+}
+
+/// The bytes the kernel holds, not yet read, for the UDP socket bound to 127.0.0.1:`port`.
+pub fn kernel_queued_bytes(port: u16) -> Option<u64> {
+    udp_socket_row(port).map(|cols| {
+        let (_tx, rx) = cols[4].split_once(':').unwrap();
+        u64::from_str_radix(rx, 16).unwrap()
+    })
+}
+
+/// The row of /proc/net/udp of the socket bound to 127.0.0.1:`port`, split in columns.
+fn udp_socket_row(port: u16) -> Option<Vec<String>> {
     let table = std::fs::read_to_string("/proc/net/udp").unwrap();
     let local = format!("0100007F:{port:04X}");
     table.lines().skip(1).find_map(|l| {
-        let cols: Vec<&str> = l.split_whitespace().collect();
-        (cols.get(1) == Some(&local.as_str())).then(|| cols.last().unwrap().parse().unwrap())
+        let cols: Vec<String> = l.split_whitespace().map(str::to_owned).collect();
+        (cols.get(1) == Some(&local)).then_some(cols)
     })
 }
 
