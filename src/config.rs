@@ -1,14 +1,20 @@
 //! The configuration file (`--config FILE.toml`): every table and key is optional.
 //!
 //! ```toml
-//! [plant]            # Table I; any of m, ix, iy, iz, b, d, l, g, j_tp, omega_max
+//! [plant]            # Table I; any of m, ix, iy, iz, b, d, l, g, j_tp, omega_max, motor_tau
 //! m = 1.0
+//! motor_tau = 0.02          # s, first-order motor lag
 //!
 //! [disturbance]      # what the controller does not know
 //! force = [0.5, 0.0, 0.0]   # N, world frame
 //! force_t0 = 12.0           # s
+//! gust = [0.2, 0.2, 0.0]    # N, standard deviation of the gusts
+//! gust_tau = 1.0            # s, their correlation time
 //! mass_scale = 1.1
 //! inertia_scale = [1.0, 1.0, 1.2]
+//! noise = [0.005, 0.005, 0.005, 0.01, 0.01, 0.01, 0.002, 0.002, 0.002, 0.005, 0.005, 0.005]
+//! delay_steps = 5           # the controller sees the state of 5 plant steps ago
+//! seed = 7                  # of the gusts and the noise
 //!
 //! [lqr]              # diagonals of Q (12) and R (4)
 //! q = [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
@@ -22,12 +28,16 @@
 //! design = "table"
 //! attitude_gains = [10.0, 10.95]
 //! position_gains = [3.16, 4.04]
+//!
+//! [lqi]              # diagonals of Q (12 states, then the integrals of x, y, z, psi) and R
+//! q = [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
+//! r = [0.1, 10.0, 100.0, 10.0]
 //! ```
 
 use std::path::{Path, PathBuf};
 
 use hil_controller::ControllerConfig;
-use hil_controller::config::{ConfigError, DlqrConfig, FlConfig, LqrConfig};
+use hil_controller::config::{ConfigError, DlqrConfig, FlConfig, LqiConfig, LqrConfig};
 use hil_plant::disturbance::DisturbanceConfig;
 use hil_plant::{Disturbance, ParamError, Params, PlantConfig};
 use serde::Deserialize;
@@ -49,6 +59,8 @@ pub struct ConfigFile {
     pub dlqr: DlqrConfig,
     #[serde(default)]
     pub fl: FlConfig,
+    #[serde(default)]
+    pub lqi: LqiConfig,
 }
 
 /// A configuration, parsed and checked.
@@ -152,6 +164,7 @@ impl Config {
             lqr: file.lqr,
             dlqr: file.dlqr,
             fl: file.fl,
+            lqi: file.lqi,
         };
         controller.validate()?;
         Ok(Self {

@@ -81,10 +81,11 @@ pub struct SimOutcome {
 
 /// Flies `flight`; keeps every `record_every`-th row of the log if set.
 pub fn run(flight: &Flight, record_every: Option<u64>) -> Result<SimOutcome, SimError> {
-    let controller = flight.controller()?;
+    let mut controller = flight.controller()?;
     let mut plant = flight.plant()?;
     let timing = flight.timing;
-    let reference = controller.reference();
+    // The controller's own, apart, as the controller is stepped (mutably) in the loop.
+    let reference = controller.reference().clone();
     let mut stats = FlightStats::new(timing.duration_s);
     let mut rows = match record_every {
         Some(n) => Vec::with_capacity((timing.steps / n.max(1) + 1) as usize),
@@ -97,7 +98,8 @@ pub fn run(flight: &Flight, record_every: Option<u64>) -> Result<SimOutcome, Sim
         let t = plant.time();
         let r = reference.sample(t);
         if k.is_multiple_of(timing.ratio) {
-            let cmd = controller.step_with(&r, plant.state(), plant.rotor_speeds());
+            // The controller sees what the plant process would publish: the measured state.
+            let cmd = controller.step_with(t, &r, plant.measured_state(), plant.rotor_speeds());
             // The controller clamps to the same limits and never emits a non-finite speed.
             let _ = plant.set_rotor_command(cmd.omega);
             stats.control_update(cmd.saturated);

@@ -237,6 +237,8 @@ enum Accepts {
     Finite,
     /// One of these strings.
     OneOf(&'static [&'static str]),
+    /// A whole number >= 0, at most this.
+    Whole(i64),
 }
 
 /// Every key's domain. A key of the example that is not here fails the test.
@@ -244,13 +246,15 @@ fn accepts(path: &str) -> Option<Accepts> {
     use Accepts::*;
     let (table, key) = path.rsplit_once('.')?;
     Some(match (table, key) {
-        ("plant", "j_tp") => NonNegative,
+        ("plant", "j_tp" | "motor_tau") => NonNegative,
         ("plant", "m" | "ix" | "iy" | "iz" | "b" | "d" | "l" | "g" | "omega_max") => Positive,
         ("disturbance", "force") => Finite,
-        ("disturbance", "force_t0") => NonNegative,
-        ("disturbance", "mass_scale" | "inertia_scale") => Positive,
-        ("lqr", "q") => NonNegative,
-        ("lqr", "r") => Positive,
+        ("disturbance", "force_t0" | "gust" | "noise") => NonNegative,
+        ("disturbance", "mass_scale" | "inertia_scale" | "gust_tau") => Positive,
+        ("disturbance", "delay_steps") => Whole(100_000),
+        ("disturbance", "seed") => Whole(i64::MAX),
+        ("lqr" | "lqi", "q") => NonNegative,
+        ("lqr" | "lqi", "r") => Positive,
         ("dlqr.x_theta" | "dlqr.y_phi" | "dlqr.z" | "dlqr.psi", "q") => NonNegative,
         ("dlqr.x_theta" | "dlqr.y_phi" | "dlqr.z" | "dlqr.psi", "r") => Positive,
         ("fl", "design") => OneOf(&["table", "lqr"]),
@@ -264,6 +268,8 @@ fn accepts(path: &str) -> Option<Accepts> {
 fn law_for(path: &str) -> &'static str {
     if path.starts_with("dlqr") {
         "dlqr"
+    } else if path.starts_with("lqi") {
+        "lqi"
     } else if path.starts_with("fl") {
         "fl"
     } else {
@@ -275,7 +281,7 @@ fn law_for(path: &str) -> &'static str {
 /// design, a law's weights only their own.
 fn extreme_laws(path: &str) -> Vec<&'static str> {
     if path.starts_with("plant") || path.starts_with("disturbance") {
-        vec!["lqr", "dlqr", "fl"]
+        vec!["lqr", "dlqr", "fl", "lqi"]
     } else {
         vec![law_for(path)]
     }
@@ -408,13 +414,30 @@ fn wrong_types(v: &Value) -> Vec<(&'static str, Value)> {
 }
 
 /// Out-of-range values of a number of this domain.
-fn out_of_range(a: Accepts) -> Vec<f64> {
+fn out_of_range(a: Accepts) -> Vec<Value> {
     let not_finite = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+    let floats = |v: &[f64]| v.iter().map(|x| Value::Float(*x)).collect::<Vec<_>>();
     match a {
-        Accepts::Positive => [&not_finite[..], &[-1.0, 0.0, -0.0, -1e300]].concat(),
-        Accepts::NonNegative => [&not_finite[..], &[-1.0, -1e-300, -1e300]].concat(),
-        Accepts::Finite => not_finite.to_vec(),
+        Accepts::Positive => floats(&[&not_finite[..], &[-1.0, 0.0, -0.0, -1e300]].concat()),
+        Accepts::NonNegative => floats(&[&not_finite[..], &[-1.0, -1e-300, -1e300]].concat()),
+        Accepts::Finite => floats(&not_finite),
         Accepts::OneOf(_) => vec![],
+        Accepts::Whole(max) => {
+            let mut v = floats(&[&not_finite[..], &[0.5, 1.0, -1.0]].concat());
+            v.extend([Value::Integer(-1), Value::Integer(i64::MIN)]);
+            if max < i64::MAX {
+                v.push(Value::Integer(max + 1));
+            }
+            v
+        }
+    }
+}
+
+/// Finite, in-domain values at the ends of a domain: the flight must fly or refuse them.
+fn extremes(a: Accepts) -> Vec<Value> {
+    match a {
+        Accepts::Whole(max) => vec![Value::Integer(max), Value::Integer(0)],
+        _ => EXTREMES.iter().map(|x| Value::Float(*x)).collect(),
     }
 }
 
@@ -476,7 +499,7 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
         });
     };
     for base in [&example, &commented] {
-        for law in ["lqr", "dlqr", "fl"] {
+        for law in ["lqr", "dlqr", "fl", "lqi"] {
             case(
                 "valid base (sanity)",
                 "the example".into(),
@@ -533,7 +556,7 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                 for i in 0..items.len() {
                     for bad in out_of_range(domain) {
                         let mut v = items.clone();
-                        v[i] = Value::Float(bad);
+                        v[i] = bad;
                         let v = arr(v);
                         let what = format!("{path} = {}", shown(&v));
                         let name = format!("{path}[{i}]");
@@ -541,19 +564,20 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                         case("config: out of range", what, &doc, law, refused(&[&name]));
                     }
                 }
-                for x in EXTREMES {
+                for x in extremes(domain) {
                     let mut v = items.clone();
-                    v[0] = Value::Float(x);
+                    v[0] = x;
                     let v = arr(v);
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
                     for law in extreme_laws(path) {
+                        // The key, or its element (`disturbance.noise[0]`).
                         case(
                             "config: extreme (robustness)",
                             what.clone(),
                             &doc,
                             law,
-                            Expect::FlownOrRefused(vec![format!("`{path}`")]),
+                            Expect::FlownOrRefused(vec![format!("`{path}")]),
                         );
                     }
                 }
@@ -568,14 +592,12 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                 }
             }
             (_, _) => {
-                for bad in out_of_range(domain) {
-                    let v = Value::Float(bad);
+                for v in out_of_range(domain) {
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
                     case("config: out of range", what, &doc, law, refused(&[path]));
                 }
-                for x in EXTREMES {
-                    let v = Value::Float(x);
+                for v in extremes(domain) {
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
                     for law in extreme_laws(path) {

@@ -513,3 +513,147 @@ fn the_controller_log_holds_exactly_the_states_the_plant_logged_and_the_commands
         }
     }
 }
+
+/// Each model error the plant can have beyond the paper, alone and all together: `(name,
+/// config)`.
+const MODEL_ERRORS: [(&str, &str); 5] = [
+    ("motor-lag", "[plant]\nmotor_tau = 0.02\n"),
+    (
+        "gusts",
+        "[disturbance]\ngust = [0.3, 0.2, 0.1]\ngust_tau = 0.5\nseed = 3\n",
+    ),
+    (
+        "noise",
+        "[disturbance]\nnoise = [0.005, 0.005, 0.005, 0.01, 0.01, 0.01, 0.002, 0.002, 0.002, \
+         0.005, 0.005, 0.005]\nseed = 5\n",
+    ),
+    ("delay", "[disturbance]\ndelay_steps = 5\n"),
+    (
+        "all",
+        "[plant]\nmotor_tau = 0.01\n[disturbance]\nforce = [0.2, 0.0, 0.0]\ngust = [0.2, 0.2, \
+         0.2]\nnoise = [0.002, 0.002, 0.002, 0.005, 0.005, 0.005, 0.001, 0.001, 0.001, 0.002, \
+         0.002, 0.002]\ndelay_steps = 3\nseed = 8\nmass_scale = 1.1\n",
+    ),
+];
+
+#[test]
+fn lockstep_equals_sim_bit_for_bit_with_each_model_error_on() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, text) in MODEL_ERRORS {
+        let config = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&config, text).unwrap();
+        let config = config.to_str().unwrap();
+        for (law, control_rate) in [("lqr", "1000"), ("fl", "250")] {
+            let flight = [
+                "--law",
+                law,
+                "--duration",
+                "4",
+                "--control-rate",
+                control_rate,
+                "--config",
+                config,
+            ];
+            let tag = format!("{name}-{law}-{control_rate}");
+            let expect = sim_log(dir.path(), &format!("sim-{tag}.csv"), &flight);
+            let calm = sim_log(
+                dir.path(),
+                &format!("calm-{tag}.csv"),
+                &flight[..flight.len() - 2],
+            );
+            // The error is on: the flight is not today's.
+            assert_ne!(
+                std::fs::read(&expect).unwrap(),
+                std::fs::read(&calm).unwrap(),
+                "{tag}"
+            );
+            let got = dir.path().join(format!("run-{tag}.csv"));
+            let d = Domain::new();
+            let mut args = flight.to_vec();
+            args.extend(["--sync", "lockstep", "--wait", "hybrid"]);
+            args.extend(["--out", got.to_str().unwrap(), "--json"]);
+            let v = json_of(&d.hil("run", &args).output().unwrap(), &tag);
+            assert_same_file(&got, &expect);
+            assert_eq!(v["processes"]["plant"]["ended"], "completed", "{tag}");
+            assert_eq!(v["processes"]["controller"]["rejected_samples"], 0, "{tag}");
+        }
+    }
+}
+
+#[test]
+fn the_controller_process_sees_the_plants_state_of_delay_steps_ago_plus_noise() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, text) in [
+        ("delay", "[disturbance]\ndelay_steps = 7\n"),
+        (
+            "noise",
+            "[disturbance]\nnoise = [0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]\n",
+        ),
+    ] {
+        let config = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&config, text).unwrap();
+        let flight = [
+            "--law",
+            "lqr",
+            "--duration",
+            "2",
+            "--reference",
+            "paper-step",
+            "--config",
+            config.to_str().unwrap(),
+        ];
+        let (truth, seen) = (dir.path().join("truth.csv"), dir.path().join("seen.csv"));
+        let d = Domain::new();
+        let mut ctl_args = flight.to_vec();
+        ctl_args.extend([
+            "--sync",
+            "lockstep",
+            "--out",
+            seen.to_str().unwrap(),
+            "--json",
+        ]);
+        let ctl = d.spawn("controller", &ctl_args);
+        let mut plant_args = flight.to_vec();
+        plant_args.extend([
+            "--sync",
+            "lockstep",
+            "--out",
+            truth.to_str().unwrap(),
+            "--json",
+        ]);
+        let plant = d.spawn("plant", &plant_args);
+        json_of(&plant.wait_with_output().unwrap(), "hil plant");
+        json_of(&ctl.wait_with_output().unwrap(), "hil controller");
+        let rows = |p: &Path| -> Vec<Vec<f64>> {
+            std::fs::read_to_string(p)
+                .unwrap()
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+                .collect()
+        };
+        let (truth, seen) = (rows(&truth), rows(&seen));
+        assert_eq!(truth.len(), seen.len(), "{name}");
+        // Columns 1..=12 are the state.
+        for k in 0..truth.len() {
+            assert_eq!(truth[k][0], seen[k][0], "{name}: time of row {k}");
+            if name == "delay" {
+                let then = &truth[k.saturating_sub(7)];
+                assert_eq!(&seen[k][1..13], &then[1..13], "{name}: row {k}");
+            } else {
+                assert_eq!(&seen[k][2..13], &truth[k][2..13], "{name}: row {k}");
+            }
+        }
+        if name == "noise" {
+            let n = truth.len() as f64;
+            let sd = (truth
+                .iter()
+                .zip(&seen)
+                .map(|(t, s)| (s[1] - t[1]).powi(2))
+                .sum::<f64>()
+                / n)
+                .sqrt();
+            assert!((sd / 0.01 - 1.0).abs() < 0.1, "noise on x: σ {sd}");
+        }
+    }
+}

@@ -241,7 +241,12 @@ impl Vehicle<'_> {
     }
 
     fn send_state(&mut self) -> Result<(), VehicleError> {
-        let (t, s, a) = (self.time_usec(), *self.plant.state(), self.accel_body_frd());
+        // What the controller measures: with a measurement delay or noise, not the truth.
+        let (t, s, a) = (
+            self.time_usec(),
+            *self.plant.measured_state(),
+            self.accel_body_frd(),
+        );
         self.codec.state(t, &s, a, &mut self.out);
         self.sent_ns = monotonic_ns();
         self.wire.send(&self.out)?;

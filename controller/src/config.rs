@@ -1,4 +1,4 @@
-//! The controller's tables of a configuration file: `[lqr]`, `[dlqr.*]` and `[fl]`.
+//! The controller's tables of a configuration file: `[lqr]`, `[dlqr.*]`, `[fl]` and `[lqi]`.
 //! Every key is optional; the defaults are the paper's.
 
 use serde::Deserialize;
@@ -69,6 +69,38 @@ impl LqrConfig {
         }
         for (i, v) in self.r().iter().enumerate() {
             positive(format!("lqr.r[{i}]"), *v)?;
+        }
+        Ok(())
+    }
+}
+
+/// The paper's Q extended to the four integrals of `lqi`: 0.1 on every state.
+pub const LQI_Q: [f64; 16] = [0.1; 16];
+
+/// `[lqi]`: the diagonals of Q (16: the 12 states, then the integrals of the x, y, z and ψ
+/// errors) and R (4).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LqiConfig {
+    #[serde(default, deserialize_with = "hil_plant::params::exact_array")]
+    pub q: Option<[f64; 16]>,
+    #[serde(default, deserialize_with = "hil_plant::params::exact_array")]
+    pub r: Option<[f64; 4]>,
+}
+
+impl LqiConfig {
+    pub fn q(&self) -> [f64; 16] {
+        self.q.unwrap_or(LQI_Q)
+    }
+    pub fn r(&self) -> [f64; 4] {
+        self.r.unwrap_or(PAPER_R)
+    }
+    fn validate(&self) -> Result<(), ConfigError> {
+        for (i, v) in self.q().iter().enumerate() {
+            non_negative(format!("lqi.q[{i}]"), *v)?;
+        }
+        for (i, v) in self.r().iter().enumerate() {
+            positive(format!("lqi.r[{i}]"), *v)?;
         }
         Ok(())
     }
@@ -231,12 +263,14 @@ pub struct ControllerConfig {
     pub lqr: LqrConfig,
     pub dlqr: DlqrConfig,
     pub fl: FlConfig,
+    pub lqi: LqiConfig,
 }
 
 impl ControllerConfig {
     /// Checks every weight and gain; the error names the key.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.lqr.validate()?;
+        self.lqi.validate()?;
         self.fl.validate()?;
         let d = &self.dlqr;
         for (name, q, r) in d.subsystems() {

@@ -28,10 +28,15 @@ pub struct SubsystemReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct GainsReport {
     pub law: &'static str,
-    /// 4 rows (u1..u4) × 12 columns (state order), for lqr and dlqr.
+    /// 4 rows (u1..u4) × 12 columns (state order), for lqr and dlqr; × 16 for lqi (the
+    /// states, then the integrals of the x, y, z and ψ errors: see `columns`).
     #[serde(rename = "K", skip_serializing_if = "Option::is_none")]
     pub k: Option<Vec<Vec<f64>>>,
-    /// lqr, dlqr: of A − BK (12); fl, fl-paper: of the linearized x-loop cascade (4).
+    /// The names of K's columns, for lqi.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub columns: Option<Vec<&'static str>>,
+    /// lqr, dlqr: of A − BK (12); lqi: of the augmented loop (16); fl, fl-paper: of the
+    /// linearized x-loop cascade (4).
     pub eigenvalues: Vec<[f64; 2]>,
     /// ‖AᵀP + PA − PBR⁻¹BᵀP + Q‖_F; for dlqr the largest of the four.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -77,6 +82,7 @@ impl GainsReport {
         let mut report = GainsReport {
             law: kind.name(),
             k: None,
+            columns: None,
             eigenvalues: vec![],
             riccati_residual: None,
             q: None,
@@ -93,6 +99,14 @@ impl GainsReport {
         match design {
             Design::Lqr(d) => {
                 report.k = Some(rows(&d.k));
+                report.eigenvalues = as_pairs(&d.care.closed_loop_eigenvalues);
+                report.riccati_residual = Some(d.care.residual);
+                report.q = Some(d.q.to_vec());
+                report.r = Some(d.r.to_vec());
+            }
+            Design::Lqi(d) => {
+                report.k = Some(d.k.iter().map(|r| r.to_vec()).collect());
+                report.columns = Some(crate::lqi::COLUMNS.to_vec());
                 report.eigenvalues = as_pairs(&d.care.closed_loop_eigenvalues);
                 report.riccati_residual = Some(d.care.residual);
                 report.q = Some(d.q.to_vec());

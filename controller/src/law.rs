@@ -1,4 +1,4 @@
-//! The four laws behind one type, and the controller step the processes run:
+//! The five laws behind one type, and the controller step the processes run:
 //! reference at t → law → inverse mixer → rotor limits.
 
 use std::fmt;
@@ -11,6 +11,7 @@ use thiserror::Error;
 use crate::config::{ConfigError, ControllerConfig};
 use crate::dlqr::{self, DlqrDesign, DlqrLaw};
 use crate::fl::{self, FlGains, FlLaw};
+use crate::lqi::{self, LqiDesign, LqiLaw};
 use crate::lqr::{self, LqrDesign, LqrLaw};
 use crate::reference::{RefSample, Reference};
 use crate::riccati::CareError;
@@ -26,10 +27,18 @@ pub enum LawKind {
     Fl,
     /// Feedback linearization as printed, no rate feedforward (unstable with Table II).
     FlPaper,
+    /// LQR with integral action on the x, y, z and ψ errors (beyond the paper).
+    Lqi,
 }
 
 impl LawKind {
-    pub const ALL: [LawKind; 4] = [LawKind::Lqr, LawKind::Dlqr, LawKind::Fl, LawKind::FlPaper];
+    pub const ALL: [LawKind; 5] = [
+        LawKind::Lqr,
+        LawKind::Dlqr,
+        LawKind::Fl,
+        LawKind::FlPaper,
+        LawKind::Lqi,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -37,6 +46,7 @@ impl LawKind {
             LawKind::Dlqr => "dlqr",
             LawKind::Fl => "fl",
             LawKind::FlPaper => "fl-paper",
+            LawKind::Lqi => "lqi",
         }
     }
 }
@@ -48,7 +58,7 @@ impl fmt::Display for LawKind {
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
-#[error("unknown law `{0}`: expected one of lqr, dlqr, fl, fl-paper")]
+#[error("unknown law `{0}`: expected one of lqr, dlqr, fl, fl-paper, lqi")]
 pub struct UnknownLaw(pub String);
 
 impl FromStr for LawKind {
@@ -111,6 +121,7 @@ pub enum Design {
         gains: FlGains,
         rate_feedforward: bool,
     },
+    Lqi(Box<LqiDesign>),
 }
 
 impl Design {
@@ -131,16 +142,18 @@ impl Design {
                 gains: fl::design_gains(&cfg.fl)?,
                 rate_feedforward: false,
             },
+            LawKind::Lqi => Design::Lqi(Box::new(lqi::design(params, &cfg.lqi)?)),
         })
     }
 }
 
-/// A designed law, ready to step.
+/// A designed law, ready to step (with its own state, for `lqi`: its integrals).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Law {
     Lqr(LqrLaw),
     Dlqr(DlqrLaw),
     Fl(FlLaw),
+    Lqi(LqiLaw),
 }
 
 impl Law {
@@ -152,16 +165,19 @@ impl Law {
                 gains,
                 rate_feedforward,
             } => Law::Fl(FlLaw::new(params, gains, *rate_feedforward)),
+            Design::Lqi(d) => Law::Lqi(LqiLaw::new(params, d)),
         }
     }
 
-    /// The thrust and moments the law asks for.
+    /// The thrust and moments the law asks for at time `t` (a law with a state, `lqi`, moves
+    /// it on to `t`).
     #[inline]
-    pub fn inputs(&self, x: &State, r: &RefSample, omega: &RotorSpeeds) -> Inputs {
+    pub fn inputs(&mut self, t: f64, x: &State, r: &RefSample, omega: &RotorSpeeds) -> Inputs {
         match self {
             Law::Lqr(l) => l.inputs(&tracking_error(x, r)),
             Law::Dlqr(l) => l.inputs(&tracking_error(x, r)),
             Law::Fl(l) => l.inputs(x, r, omega),
+            Law::Lqi(l) => l.inputs(t, &tracking_error(x, r)),
         }
     }
 }
@@ -184,7 +200,7 @@ pub struct Command {
 /// use hil_plant::Params;
 ///
 /// let params = Params::default();
-/// let ctl = Controller::new(LawKind::Lqr, &params, &ControllerConfig::default(), Reference::paper())
+/// let mut ctl = Controller::new(LawKind::Lqr, &params, &ControllerConfig::default(), Reference::paper())
 ///     .unwrap();
 /// // At rest at the start of the paper reference, the law asks for hover.
 /// let cmd = ctl.step(0.0, &[0.0; 12], &[params.hover_rotor_speed(); 4]);
@@ -221,15 +237,16 @@ impl Controller {
     /// The rotor command for state `x` measured at simulated time `t`, with the rotors at
     /// `omega` (for the gyroscopic terms).
     #[inline]
-    pub fn step(&self, t: f64, x: &State, omega: &RotorSpeeds) -> Command {
-        self.step_with(&self.reference.sample(t), x, omega)
+    pub fn step(&mut self, t: f64, x: &State, omega: &RotorSpeeds) -> Command {
+        let r = self.reference.sample(t);
+        self.step_with(t, &r, x, omega)
     }
 
     /// [`Controller::step`] with the reference already sampled at t (a caller that needs it
     /// anyway saves sampling it twice; the command is the same, bit for bit).
     #[inline]
-    pub fn step_with(&self, r: &RefSample, x: &State, omega: &RotorSpeeds) -> Command {
-        let requested = self.law.inputs(x, r, omega);
+    pub fn step_with(&mut self, t: f64, r: &RefSample, x: &State, omega: &RotorSpeeds) -> Command {
+        let requested = self.law.inputs(t, x, r, omega);
         let (omega, saturated) = self.mixer.rotor_speeds(&requested, self.omega_max);
         Command {
             omega,

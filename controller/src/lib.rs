@@ -3,6 +3,7 @@
 //! * [`linearize`]: the tangent linearization at hover, A (12×12) and B (12×4).
 //! * [`riccati`]: a CARE solver on nalgebra (matrix sign function + Newton–Kleinman).
 //! * [`lqr`], [`dlqr`]: centralized and decentralized LQR.
+//! * [`lqi`]: LQR with integral action on the x, y, z and ψ errors (beyond the paper).
 //! * [`fl`]: feedback linearization, with (`fl`) and without (`fl-paper`) the rate feedforward.
 //! * [`reference`]: the paper's trajectory, steps, or a waypoint file.
 //! * [`law`]: [`Controller`], the step the controller process runs.
@@ -12,7 +13,7 @@
 //! use hil_plant::{Params, Plant, PlantOptions};
 //!
 //! let params = Params::default();
-//! let ctl = Controller::new(LawKind::Fl, &params, &ControllerConfig::default(), Reference::paper())
+//! let mut ctl = Controller::new(LawKind::Fl, &params, &ControllerConfig::default(), Reference::paper())
 //!     .unwrap();
 //! let mut plant = Plant::new(params, PlantOptions::default()).unwrap();
 //! for _ in 0..12_000 {
@@ -34,6 +35,7 @@ pub mod fl;
 pub mod gains;
 pub mod law;
 pub mod linearize;
+pub mod lqi;
 pub mod lqr;
 pub mod node;
 pub mod riccati;

@@ -156,7 +156,7 @@ impl Counters {
 }
 
 struct Loop<'a, L: Link<RotorCommand, StateMsg>> {
-    ctl: &'a Controller,
+    ctl: &'a mut Controller,
     opts: &'a ControllerNodeOptions,
     shutdown: &'a Shutdown,
     link: L,
@@ -186,7 +186,7 @@ struct Loop<'a, L: Link<RotorCommand, StateMsg>> {
 /// Runs the controller process until the plant ends the run, a signal arrives or the plant is
 /// lost.
 pub fn run(
-    ctl: &Controller,
+    ctl: &mut Controller,
     opts: &ControllerNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
@@ -218,7 +218,7 @@ pub fn run(
 /// The controller process on one link.
 fn run_on<L: Link<RotorCommand, StateMsg>>(
     link: L,
-    ctl: &Controller,
+    ctl: &mut Controller,
     opts: &ControllerNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
@@ -376,7 +376,7 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
     #[inline]
     fn answer(&mut self, s: &StateMsg, read_ns: u64) -> Result<(), ControllerNodeError> {
         let r = self.ctl.reference().sample(s.sim_time);
-        let cmd = self.ctl.step_with(&r, &s.x, &s.omega);
+        let cmd = self.ctl.step_with(s.sim_time, &r, &s.x, &s.omega);
         let written_ns = monotonic_ns();
         let compute_ns = written_ns - read_ns;
         let mut f = 0;

@@ -18,7 +18,7 @@ fn k_of(d: &Design) -> [[f64; 12]; 4] {
     match d {
         Design::Lqr(d) => d.k,
         Design::Dlqr(d) => d.k,
-        Design::Fl { .. } => panic!("no K"),
+        Design::Fl { .. } | Design::Lqi(_) => panic!("no 4×12 K"),
     }
 }
 
@@ -162,7 +162,11 @@ fn closed_loop_jacobian(kind: LawKind) -> DMatrix<f64> {
     let model = Model::new(&params);
     let omega = [params.hover_rotor_speed(); 4];
     let r = RefSample::default();
-    let f = |x: &State| model.derivative(x, &law.inputs(x, &r, &omega), 0.0, &[0.0; 3]);
+    // A fresh copy of the law for each evaluation: its state (lqi's integrals) stays at rest.
+    let f = |x: &State| {
+        let u = law.clone().inputs(0.0, x, &r, &omega);
+        model.derivative(x, &u, 0.0, &[0.0; 3])
+    };
     let mut j = DMatrix::zeros(12, 12);
     for c in 0..12 {
         let h = 1e-6;
@@ -208,8 +212,9 @@ fn the_lqr_law_linearizes_to_a_minus_bk() {
 fn every_law_asks_for_hover_at_rest_on_the_reference() {
     let params = Params::default();
     for kind in LawKind::ALL {
-        let law = Law::new(&params, &design(kind, &ControllerConfig::default()));
+        let mut law = Law::new(&params, &design(kind, &ControllerConfig::default()));
         let u = law.inputs(
+            0.0,
             &[0.0; 12],
             &RefSample::default(),
             &[params.hover_rotor_speed(); 4],

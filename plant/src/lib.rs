@@ -21,11 +21,13 @@
 //! ```
 
 pub mod disturbance;
+pub mod gust;
 pub mod mixer;
 pub mod model;
 pub mod node;
 pub mod params;
 pub mod plant;
+pub mod sensor;
 
 /// The state layout is shared with every process, so it lives in `hil-common`.
 pub use hil_common::state;

@@ -502,7 +502,8 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             publish_ns: monotonic_ns(),
             flags: f,
             _reserved: 0,
-            x: *self.plant.state(),
+            // What the controller measures: with a measurement delay or noise, not the truth.
+            x: *self.plant.measured_state(),
             omega: *self.plant.rotor_speeds(),
         })?;
         // The event (a syscall) is for a controller that sleeps until the State comes: in

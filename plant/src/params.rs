@@ -25,6 +25,9 @@ pub struct Params {
     pub j_tp: f64,
     /// Rotor speed limit (rad/s); rotors run in [0, omega_max].
     pub omega_max: f64,
+    /// Time constant of the motors' first-order lag (s): a rotor reaches a new command as
+    /// 1 − e^(−t/τ). 0: the rotors take each command at once (the paper's model).
+    pub motor_tau: f64,
 }
 
 impl Default for Params {
@@ -41,6 +44,7 @@ impl Default for Params {
             g,
             j_tp: 0.0,
             omega_max: default_omega_max(m, g, b),
+            motor_tau: 0.0,
         }
     }
 }
@@ -73,6 +77,7 @@ impl Params {
             check_positive(&format!("plant.{key}"), value)?;
         }
         check_non_negative("plant.j_tp", self.j_tp)?;
+        check_non_negative("plant.motor_tau", self.motor_tau)?;
         Ok(())
     }
 }
@@ -86,6 +91,8 @@ pub enum ParamError {
     NotPositive { key: String, value: f64 },
     #[error("`{key}` must be >= 0, got {value}")]
     Negative { key: String, value: f64 },
+    #[error("`{key}` must be at most {max}, got {value}")]
+    TooLarge { key: String, value: f64, max: f64 },
     /// A value derived from keys that are each physical, but not together (or not in f64):
     /// `keys` are those the user gave, `key = value` joined by `, `.
     #[error("{keys}: {what} = {value}, not a finite speed > 0")]
@@ -162,6 +169,7 @@ pub struct PlantConfig {
     pub g: Option<f64>,
     pub j_tp: Option<f64>,
     pub omega_max: Option<f64>,
+    pub motor_tau: Option<f64>,
 }
 
 impl PlantConfig {
@@ -185,6 +193,7 @@ impl PlantConfig {
             j_tp: self.j_tp.unwrap_or(d.j_tp),
             // Table I's until m, g and b are known to be physical.
             omega_max: self.omega_max.unwrap_or(d.omega_max),
+            motor_tau: self.motor_tau.unwrap_or(d.motor_tau),
         };
         p.validate()?;
         // Those of m, g and b the user gave that, back at Table I's, make `speed` usable: the
@@ -300,6 +309,13 @@ mod tests {
                     ..Default::default()
                 },
                 "plant.omega_max",
+            ),
+            (
+                PlantConfig {
+                    motor_tau: Some(-0.01),
+                    ..Default::default()
+                },
+                "plant.motor_tau",
             ),
         ] {
             let err = cfg.params().unwrap_err().to_string();

@@ -3,9 +3,11 @@
 use thiserror::Error;
 
 use crate::disturbance::Disturbance;
+use crate::gust::Gust;
 use crate::mixer::Mixer;
 use crate::model::{Model, gyro_speed};
 use crate::params::{ParamError, Params};
+use crate::sensor::Sensor;
 use crate::state::{self, Inputs, RotorSpeeds, State};
 
 /// How a plant is set up beyond its physical parameters.
@@ -61,9 +63,28 @@ pub struct Plant {
     rate: f64,
     step: u64,
     state: State,
+    /// The rotor speeds acting on the body now (with a motor lag, on their way to `lag.cmd`).
     omega: RotorSpeeds,
     inputs: Inputs,
     ground: bool,
+    /// The motors' first-order lag, when `params.motor_tau` > 0.
+    lag: Option<MotorLag>,
+    gust: Gust,
+    /// A delayed or noisy measurement, when the disturbance asks for one.
+    sensor: Option<Sensor>,
+}
+
+/// The rotors' first-order lag: Ω(s) = Ω_cmd + (Ω₀ − Ω_cmd)·e^(−s/τ) over a step with the
+/// command held, evaluated exactly at the RK4 stages (s = 0, h/2, h).
+#[derive(Debug, Clone, Copy)]
+struct MotorLag {
+    cmd: RotorSpeeds,
+    /// e^(−h/2τ) and e^(−h/τ).
+    half: f64,
+    full: f64,
+    /// Whether a command came yet: the first is taken as reached (the body starts at rest as if
+    /// it had been flying on it), later ones are followed with the lag.
+    commanded: bool,
 }
 
 impl Plant {
@@ -81,7 +102,20 @@ impl Plant {
                 value: opts.initial[i],
             });
         }
+        let dist = &opts.disturbance;
+        let lag = (params.motor_tau > 0.0).then(|| MotorLag {
+            cmd: [0.0; 4],
+            half: (-0.5 * opts.dt / params.motor_tau).exp(),
+            full: (-opts.dt / params.motor_tau).exp(),
+            commanded: false,
+        });
+        let sensor = dist
+            .measurement_errors()
+            .then(|| Sensor::new(dist.noise, dist.delay_steps, dist.seed, &opts.initial));
         Ok(Self {
+            lag,
+            gust: Gust::new(dist.gust, dist.gust_tau, opts.dt, dist.seed),
+            sensor,
             params,
             model: Model::with_errors(&params, &opts.disturbance),
             mixer: Mixer::new(&params),
@@ -99,6 +133,9 @@ impl Plant {
     /// Sets the rotor speeds applied from now on. Each is clamped to `[0, Ω_max]` as a real motor
     /// saturates; the body gets the thrust and moments of the clamped speeds. Returns whether any
     /// was clamped. A non-finite speed is refused and the previous command stays.
+    ///
+    /// With a motor lag (`plant.motor_tau` > 0) the clamped speeds are the rotors' target, which
+    /// they approach over the next steps; the very first command is taken as reached.
     pub fn set_rotor_command(&mut self, cmd: RotorSpeeds) -> Result<bool, BadRotorCommand> {
         if let Some(rotor) = cmd.iter().position(|v| !v.is_finite()) {
             return Err(BadRotorCommand {
@@ -108,11 +145,19 @@ impl Plant {
         }
         let mut clamped = false;
         let max = self.params.omega_max;
-        self.omega = cmd.map(|o| {
+        let target = cmd.map(|o| {
             let c = o.clamp(0.0, max);
             clamped |= c != o;
             c
         });
+        if let Some(lag) = &mut self.lag {
+            lag.cmd = target;
+            if lag.commanded {
+                return Ok(clamped);
+            }
+            lag.commanded = true;
+        }
+        self.omega = target;
         self.inputs = self.mixer.forward(&self.omega);
         Ok(clamped)
     }
@@ -128,19 +173,49 @@ impl Plant {
     #[inline]
     pub fn step(&mut self) {
         let h = self.dt;
-        let og = gyro_speed(&self.omega);
         // The force is held over the step like the rotor speeds, so a force switched on at a step
-        // boundary is integrated exactly.
-        let f = self.disturbance.force_at(self.time());
-        let (u, m, x) = (&self.inputs, &self.model, &self.state);
-        let k1 = m.derivative(x, u, og, &f);
-        let k2 = m.derivative(&axpy(x, 0.5 * h, &k1), u, og, &f);
-        let k3 = m.derivative(&axpy(x, 0.5 * h, &k2), u, og, &f);
-        let k4 = m.derivative(&axpy(x, h, &k3), u, og, &f);
+        // boundary is integrated exactly; the gusts blow from the same time on.
+        let t = self.time();
+        let mut f = self.disturbance.force_at(t);
+        if self.gust.on() && t >= self.disturbance.force_t0 {
+            let g = self.gust.force();
+            for i in 0..3 {
+                f[i] += g[i];
+            }
+        }
+        let (m, x) = (&self.model, &self.state);
+        let (k1, k2, k3, k4) = match &self.lag {
+            None => {
+                let (u, og) = (&self.inputs, gyro_speed(&self.omega));
+                let k1 = m.derivative(x, u, og, &f);
+                let k2 = m.derivative(&axpy(x, 0.5 * h, &k1), u, og, &f);
+                let k3 = m.derivative(&axpy(x, 0.5 * h, &k2), u, og, &f);
+                let k4 = m.derivative(&axpy(x, h, &k3), u, og, &f);
+                (k1, k2, k3, k4)
+            }
+            Some(lag) => {
+                // The rotor speeds are known in closed form over the step: the body's RK4 takes
+                // them at each stage's time.
+                let at = |e: f64| -> RotorSpeeds {
+                    std::array::from_fn(|i| lag.cmd[i] + (self.omega[i] - lag.cmd[i]) * e)
+                };
+                let (w_half, w_full) = (at(lag.half), at(lag.full));
+                let (u_half, u_full) = (self.mixer.forward(&w_half), self.mixer.forward(&w_full));
+                let k1 = m.derivative(x, &self.inputs, gyro_speed(&self.omega), &f);
+                let og = gyro_speed(&w_half);
+                let k2 = m.derivative(&axpy(x, 0.5 * h, &k1), &u_half, og, &f);
+                let k3 = m.derivative(&axpy(x, 0.5 * h, &k2), &u_half, og, &f);
+                let k4 = m.derivative(&axpy(x, h, &k3), &u_full, gyro_speed(&w_full), &f);
+                self.omega = w_full;
+                self.inputs = u_full;
+                (k1, k2, k3, k4)
+            }
+        };
         let w = h / 6.0;
         for i in 0..12 {
             self.state[i] += w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
+        self.gust.advance();
         if self.ground && self.state[state::Z] < 0.0 {
             let s = self.state;
             self.state = [0.0; 12];
@@ -149,6 +224,9 @@ impl Plant {
             }
         }
         self.step += 1;
+        if let Some(sensor) = &mut self.sensor {
+            sensor.observe(&self.state);
+        }
     }
 
     /// Whether the body stands on the ground (z = 0 with a ground).
@@ -174,6 +252,27 @@ impl Plant {
     #[inline]
     pub fn state(&self) -> &State {
         &self.state
+    }
+
+    /// The state the controller sees at this step: the true state, or, with a measurement
+    /// delay or noise (`[disturbance] delay_steps`, `noise`), the true state of `delay_steps`
+    /// steps ago plus this step's noise ([`crate::sensor`]). Every process that hands a
+    /// controller this plant's State hands it this.
+    #[inline]
+    pub fn measured_state(&self) -> &State {
+        match &self.sensor {
+            Some(s) => s.measured(),
+            None => &self.state,
+        }
+    }
+
+    /// The gust force acting over the current step (N, world frame; 0 before `force_t0`).
+    pub fn gust_force(&self) -> [f64; 3] {
+        if self.gust.on() && self.time() >= self.disturbance.force_t0 {
+            self.gust.force()
+        } else {
+            [0.0; 3]
+        }
     }
 
     /// The rotor speeds acting on the body (after clamping).
@@ -371,6 +470,119 @@ mod tests {
         }
         // x = F/(2m)·t² after t0: 0.25·0.04 = 0.01 m.
         assert!((p.state()[X] - 0.01).abs() < 1e-6, "{}", p.state()[X]);
+    }
+
+    #[test]
+    fn the_gust_force_pushes_the_body_as_a_force_held_over_each_step() {
+        let params = Params::default();
+        let disturbance = Disturbance {
+            gust: [0.3, 0.0, 0.0],
+            gust_tau: 0.2,
+            force_t0: 0.1,
+            seed: 9,
+            ..Default::default()
+        };
+        let mut p = hovering_plant(
+            params,
+            PlantOptions {
+                disturbance,
+                ..Default::default()
+            },
+        );
+        // A double integrator under a force held over each step: exact by RK4.
+        let (mut x, mut v, h) = (0.0, 0.0, p.dt());
+        let mut seen = 0.0f64;
+        for _ in 0..2000 {
+            let a = p.gust_force()[0] / params.m;
+            seen = seen.max(a.abs());
+            assert_eq!(p.gust_force()[1], 0.0);
+            x += v * h + 0.5 * a * h * h;
+            v += a * h;
+            p.step();
+        }
+        assert!(seen > 0.05, "no gust: {seen}");
+        assert!((p.state()[X] - x).abs() < 1e-9, "{} vs {x}", p.state()[X]);
+        assert!(p.state()[Y].abs() < 1e-12 && p.state()[Z].abs() < 1e-9);
+    }
+
+    #[test]
+    fn with_a_motor_lag_the_rotors_follow_a_new_command_as_one_minus_e_to_the_minus_t_over_tau() {
+        let params = Params {
+            motor_tau: 0.02,
+            ..Params::default()
+        };
+        let mut p = hovering_plant(params, PlantOptions::default());
+        // The first command is taken as reached: hover stays an equilibrium.
+        let hover = params.hover_rotor_speed();
+        assert_eq!(p.rotor_speeds(), &[hover; 4]);
+        for _ in 0..100 {
+            p.step();
+        }
+        assert!(p.state().iter().all(|v| v.abs() < 1e-12), "{:?}", p.state());
+        let target = [hover + 20.0, hover, hover - 20.0, hover];
+        p.set_rotor_command(target).unwrap();
+        // Not before the next step.
+        assert_eq!(p.rotor_speeds(), &[hover; 4]);
+        for k in 1..=60 {
+            p.step();
+            let t = k as f64 * 1e-3;
+            let expect = hover + 20.0 * (1.0 - (-t / 0.02).exp());
+            assert!((p.rotor_speeds()[0] - expect).abs() < 1e-9, "step {k}");
+            assert!((p.rotor_speeds()[2] - (2.0 * hover - expect)).abs() < 1e-9);
+            assert_eq!(p.inputs(), &p.mixer.forward(p.rotor_speeds()));
+        }
+    }
+
+    #[test]
+    fn a_lagging_rotor_pitches_the_body_later_than_an_instant_one() {
+        let fly = |tau: f64| {
+            let params = Params {
+                motor_tau: tau,
+                ..Params::default()
+            };
+            let mut p = hovering_plant(params, PlantOptions::default());
+            let h = params.hover_rotor_speed();
+            p.set_rotor_command([h - 2.0, h, h + 2.0, h]).unwrap();
+            for _ in 0..20 {
+                p.step();
+            }
+            p.state()[DTHETA]
+        };
+        let (instant, lagging) = (fly(0.0), fly(0.02));
+        assert!(instant > 0.0 && lagging > 0.0);
+        // After one time constant the lagging rotors made about e⁻¹ less of the rate.
+        assert!(lagging < 0.5 * instant, "{lagging} vs {instant}");
+    }
+
+    #[test]
+    fn a_delayed_noisy_measurement_is_what_the_plant_hands_the_controller() {
+        let params = Params::default();
+        let exact = Plant::new(params, PlantOptions::default()).unwrap();
+        assert!(std::ptr::eq(exact.measured_state(), exact.state()));
+        let disturbance = Disturbance {
+            delay_steps: 10,
+            noise: [1e-3; 12],
+            seed: 4,
+            ..Default::default()
+        };
+        let mut p = Plant::new(
+            params,
+            PlantOptions {
+                disturbance,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        p.set_rotor_command([0.0; 4]).unwrap();
+        let mut truth = vec![*p.state()];
+        for _ in 0..200 {
+            p.step();
+            truth.push(*p.state());
+        }
+        // Falling: the measurement is the state of 10 steps ago, within the noise.
+        let late = truth[190][Z];
+        assert!((p.measured_state()[Z] - late).abs() < 8e-3);
+        assert!((p.measured_state()[Z] - p.state()[Z]).abs() > 0.01);
     }
 
     #[test]

@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{Failure, input, runtime};
 
-const LAWS: [&str; 3] = ["lqr", "dlqr", "fl"];
+const LAWS: [&str; 4] = ["lqr", "dlqr", "fl", "lqi"];
 const SYNCS: [&str; 2] = ["free", "triggered"];
 const WAITS: [&str; 3] = ["sleep", "hybrid", "spin"];
 const BASELINES: [&str; 2] = ["udp", "uds"];

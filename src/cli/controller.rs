@@ -81,10 +81,10 @@ pub fn options(
 
 /// Runs the controller; how its run ended.
 pub fn run(args: ControllerArgs) -> Result<String, Failure> {
-    let (controller, opts) = options(&args)?;
+    let (mut controller, opts) = options(&args)?;
     opts.ipc.config().map_err(input)?;
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
-    let report = node::run(&controller, &opts, &shutdown).map_err(runtime)?;
+    let report = node::run(&mut controller, &opts, &shutdown).map_err(runtime)?;
     if args.json {
         let v = controller_json(controller.kind().name(), &report);
         super::stdout::json(&v)?;

@@ -20,6 +20,8 @@ pub enum LawArg {
     Fl,
     /// Feedback linearization as printed: unstable with the Table II gains.
     FlPaper,
+    /// LQR with integral action on the x, y, z and ψ errors (beyond the paper), Q = 0.1·I16.
+    Lqi,
 }
 
 /// The command-line name of a law.
@@ -34,6 +36,7 @@ impl From<LawArg> for LawKind {
             LawArg::Dlqr => LawKind::Dlqr,
             LawArg::Fl => LawKind::Fl,
             LawArg::FlPaper => LawKind::FlPaper,
+            LawArg::Lqi => LawKind::Lqi,
         }
     }
 }

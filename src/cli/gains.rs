@@ -59,9 +59,17 @@ fn text(r: &GainsReport) -> String {
         let _ = writeln!(s, "  Q = diag{q:?}\n  R = diag{rr:?}");
     }
     if let Some(k) = &r.k {
-        let _ = writeln!(s, "K (U = Ū − K·(χ − χ_ref)), rows u1..u4:");
+        let columns = r.columns.as_deref().unwrap_or(&STATE_NAMES);
+        if r.columns.is_some() {
+            let _ = writeln!(
+                s,
+                "K (U = Ū − K·(χ − χ_ref; ∫ of the x, y, z, ψ errors)), rows u1..u4:"
+            );
+        } else {
+            let _ = writeln!(s, "K (U = Ū − K·(χ − χ_ref)), rows u1..u4:");
+        }
         let _ = write!(s, "    ");
-        for name in STATE_NAMES {
+        for name in columns {
             let _ = write!(s, "{name:>11}");
         }
         let _ = writeln!(s);
@@ -110,7 +118,9 @@ fn text(r: &GainsReport) -> String {
             }
         }
     }
-    let what = if r.k.is_some() {
+    let what = if r.columns.is_some() {
+        "eigenvalues of the augmented loop [A 0; C 0] − [B; 0]·K"
+    } else if r.k.is_some() {
         "eigenvalues of A − BK"
     } else {
         "eigenvalues of the linearized x-loop cascade (x, ẋ, θ, θ̇)"
