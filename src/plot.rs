@@ -77,7 +77,7 @@ pub fn plot_run(rows: &[RunRow], title: &str, out: &Path) -> Result<(), PlotErro
 
 /// Registers DejaVu Sans as "sans-serif" once per process: without fontconfig (the `ttf`
 /// feature) the `ab_glyph` text path knows only fonts registered by hand.
-fn register_font() -> bool {
+pub(crate) fn register_font() -> bool {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     *REGISTERED.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()

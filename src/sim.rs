@@ -75,6 +75,8 @@ pub use hil_common::report::FlightSummary as SimSummary;
 
 pub struct SimOutcome {
     pub summary: SimSummary,
+    /// The true state at the end of the flight (or where it diverged).
+    pub final_state: state::State,
     /// Every `decimate`-th row, when asked for.
     pub rows: Vec<RunRow>,
 }
@@ -129,5 +131,9 @@ pub fn run(flight: &Flight, record_every: Option<u64>) -> Result<SimOutcome, Sim
         steps_per_s: plant.steps() as f64 / wall,
         loop_wall_time_s: wall,
     };
-    Ok(SimOutcome { summary, rows })
+    Ok(SimOutcome {
+        summary,
+        final_state: *plant.state(),
+        rows,
+    })
 }

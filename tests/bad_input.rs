@@ -778,6 +778,12 @@ enum Kind {
     RunId,
     /// `--iox2-prefix`: 1 to 32 characters of A-Z a-z 0-9 _ -.
     Prefix,
+    /// A length in metres > 0.
+    Metres,
+    /// `hil sweep --vary KEY=V1,V2,…|KEY=A:B:N`.
+    Vary,
+    /// `hil sweep --margin KEY[=LO:HI]`.
+    Margin,
     /// Exempt: every value is a valid value (the reason is given).
     Exempt(&'static str),
 }
@@ -829,6 +835,10 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--seed", "SEED") => Exempt("every u64 is a seed (clap refuses the rest)"),
         ("--out-dir", "DIR") => OutputDir,
         ("--port", "PORT") => Port,
+        ("--jobs", "N") => Count,
+        ("--tolerance", "M") => Metres,
+        ("--vary", "KEY=VALUES") => Vary,
+        ("--margin", "KEY[=LO:HI]") => Margin,
         _ => return None,
     })
 }
@@ -1041,6 +1051,69 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
             vec![("option: out of range", "x".repeat(33), None)],
         ]
         .concat(),
+        Kind::Metres => [
+            v("option: wrong type", &not_a_number),
+            v(
+                "option: out of range",
+                &["-1", "0", "-0", "nan", "inf", "-inf", "-1e300"],
+            ),
+        ]
+        .concat(),
+        Kind::Vary => [
+            v(
+                "option: wrong type",
+                &[
+                    "abc",
+                    "",
+                    "=1",
+                    "disturbance.mass_scale",
+                    "disturbance.mass_scale=",
+                    "disturbance.mass_scale=1,,2",
+                    "disturbance.mass_scale=abc",
+                    "disturbance.mass_scale=1:2",
+                    "disturbance.mass_scale=1:2:x",
+                    "disturbance.force[x]=1",
+                    "plant.bogus_key=1",
+                    "bogus.m=1",
+                    "plant.m.x=1",
+                ],
+            ),
+            v(
+                "option: out of range",
+                &[
+                    "disturbance.mass_scale=1,-1",
+                    "disturbance.mass_scale=0:1:2",
+                    "disturbance.mass_scale=1:2:0",
+                    "disturbance.mass_scale=1:2:99999999",
+                    "disturbance.mass_scale=nan",
+                    "disturbance.force[3]=1",
+                    "disturbance.delay_steps=1.5",
+                    "disturbance.delay_steps=100001",
+                    "disturbance.noise=1000",
+                ],
+            ),
+        ]
+        .concat(),
+        Kind::Margin => [
+            v(
+                "option: wrong type",
+                &[
+                    "abc",
+                    "",
+                    "plant.bogus_key",
+                    "disturbance.mass_scale=",
+                    "disturbance.mass_scale=1",
+                    "disturbance.mass_scale=a:b",
+                    "fl.design",
+                    "plant.omega_max",
+                ],
+            ),
+            v(
+                "option: out of range",
+                &["disturbance.mass_scale=2:1", "disturbance.mass_scale=nan:1"],
+            ),
+        ]
+        .concat(),
         Kind::Exempt(_) => vec![],
     }
 }
@@ -1101,6 +1174,10 @@ fn base_args(sub: &str, fx: &Fixture) -> Option<Base> {
             v
         }),
         "plant" | "controller" => (vec![], peer()),
+        "sweep" => (
+            vec![],
+            vec![("--laws", s("lqr")), ("--duration", s("0.01"))],
+        ),
         "clean" => (vec![], vec![("--json", String::new())]),
         "bridge" => (vec![], {
             let mut v = peer();
@@ -1209,7 +1286,7 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
         let (args, domain) = invocation(sub, &fx, &options, None, &[]);
         // The base itself is valid: what follows is refused for the one bad value alone.
         let expect = match sub {
-            "sim" | "gains" | "plot" | "run" | "clean" => Expect::Accepted,
+            "sim" | "gains" | "plot" | "run" | "clean" | "sweep" => Expect::Accepted,
             _ => Expect::NotRefused,
         };
         if sub != "bench" {

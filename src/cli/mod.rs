@@ -15,6 +15,7 @@ mod run;
 mod sim;
 mod soak;
 mod stdout;
+mod sweep;
 
 use std::process::ExitCode;
 
@@ -31,6 +32,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     Sim(sim::SimArgs),
+    Sweep(sweep::SweepArgs),
     Run(run::RunCmdArgs),
     Bench(bench::BenchArgs),
     Bridge(bridge::BridgeArgs),
@@ -46,6 +48,7 @@ enum Command {
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Sim(args) => sim::run(args),
+        Command::Sweep(args) => sweep::run(args),
         Command::Run(args) => run::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Bridge(args) => {
