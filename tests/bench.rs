@@ -124,6 +124,37 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
 }
 
 #[test]
+fn the_bench_measures_lqi_like_every_other_law() {
+    let d = Domain::new();
+    let o = Command::new(env!("CARGO_BIN_EXE_hil"))
+        .args(["bench", "--laws", "lqi", "--syncs", "triggered,lockstep"])
+        .args([
+            "--waits",
+            "hybrid",
+            "--baselines",
+            "none",
+            "--duration",
+            "1",
+        ])
+        .args(d.args())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for case in [
+        "lqi/triggered/hybrid/iceoryx2",
+        "lqi/lockstep/hybrid/iceoryx2",
+    ] {
+        assert!(out.contains(case), "the table lacks {case}:\n{out}");
+    }
+    assert!(!out.contains("FAILED"), "{out}");
+}
+
+#[test]
 fn bench_bridge_adds_the_round_trip_through_the_bridge_next_to_its_iceoryx2_twin() {
     let dir = tempfile::tempdir().unwrap();
     let (json, hgrm) = (dir.path().join("b.json"), dir.path().join("hgrm"));

@@ -159,6 +159,32 @@ fn the_full_rig_in_lockstep_over_mavlink_flies_the_paper_for_lqr_and_fl() {
 }
 
 #[test]
+fn lqi_flies_the_full_rig_and_integrates_away_the_sag_of_a_heavier_vehicle() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("heavy.toml");
+    std::fs::write(&config, "[disturbance]\nmass_scale = 1.2\n").unwrap();
+    let flight = [
+        "--law",
+        "lqi",
+        "--duration",
+        "30",
+        "--config",
+        config.to_str().unwrap(),
+    ];
+    let d = Domain::new();
+    let (v, b, rows) = rig(&d, dir.path(), &flight, &[]);
+    assert_eq!(v["ended"], "completed", "{v}");
+    assert_eq!(v["law"], "lqi");
+    assert_eq!(b["commands"], 30_001);
+    // lqr sags 1.96 m under this error; lqi ends within the wire's quantization.
+    let final_error = v["final_position_error_m"].as_f64().unwrap();
+    assert!(final_error < 0.02, "final error {final_error} m: {v}");
+    let sim = sim_log(dir.path(), "sim.csv", &flight);
+    let diff = max_position_difference(&rows, &sim);
+    assert!(diff < 0.03, "rig and sim differ by {diff} m");
+}
+
+#[test]
 fn the_full_rig_flies_as_well_on_odometry_as_on_hil_state_quaternion() {
     let dir = tempfile::tempdir().unwrap();
     let flight = ["--law", "fl", "--duration", "12"];

@@ -657,3 +657,51 @@ fn the_controller_process_sees_the_plants_state_of_delay_steps_ago_plus_noise() 
         }
     }
 }
+
+#[test]
+fn lqi_flies_in_every_sync_mode_and_lockstep_equals_sim_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    // A heavier plant than the controller believes: lqi integrates the sag away.
+    let config = dir.path().join("heavy.toml");
+    std::fs::write(&config, "[disturbance]\nmass_scale = 1.2\n").unwrap();
+    let config = config.to_str().unwrap();
+    for control_rate in ["1000", "250"] {
+        let flight = [
+            "--law",
+            "lqi",
+            "--duration",
+            "10",
+            "--control-rate",
+            control_rate,
+            "--config",
+            config,
+        ];
+        let expect = sim_log(dir.path(), &format!("sim-lqi-{control_rate}.csv"), &flight);
+        let got = dir.path().join(format!("run-lqi-{control_rate}.csv"));
+        let d = Domain::new();
+        let mut args = flight.to_vec();
+        args.extend([
+            "--sync",
+            "lockstep",
+            "--out",
+            got.to_str().unwrap(),
+            "--json",
+        ]);
+        let v = json_of(&d.hil("run", &args).output().unwrap(), "lockstep lqi");
+        assert_same_file(&got, &expect);
+        assert_eq!(v["law"], "lqi");
+    }
+    // Real time, free and triggered: 30 s, the integrator answering whatever States come.
+    for sync in ["free", "triggered"] {
+        let d = Domain::new();
+        let args = ["--law", "lqi", "--sync", sync, "--config", config, "--json"];
+        let v = json_of(&d.hil("run", &args).output().unwrap(), sync);
+        let fin = v["final_position_error_m"].as_f64().unwrap();
+        // lqr would sag 1.96 m here.
+        assert!(fin < 0.02, "{sync}: final error {fin} m: {v}");
+        assert_eq!(v["stable"], true, "{sync}: {v}");
+        for role in ["plant", "controller"] {
+            assert_eq!(v["processes"][role]["loop_allocations"], 0, "{sync} {role}");
+        }
+    }
+}
