@@ -181,8 +181,10 @@ fn range(arg: &str, spec: &str) -> Result<Vec<Value>, SweepError> {
                 return number(a);
             }
             let f = i as f64 / (n - 1) as f64;
-            // Exactly A and B at the ends.
-            number(a * (1.0 - f) + b * f)
+            // Exactly A and B at the ends, and the decimal the range means in between
+            // (0.6:1.4:9 gives 0.7, not 0.7000000000000001): 12 significant digits.
+            let x = a * (1.0 - f) + b * f;
+            number(format!("{x:.11e}").parse().unwrap_or(x))
         })
         .collect())
 }
@@ -892,6 +894,9 @@ mod tests {
             Axis::parse("x.y=5:7:1").unwrap().values,
             [Value::Integer(5)]
         );
+        let r = Axis::parse("x.y=0.6:1.4:9").unwrap();
+        assert_eq!(r.values[1], Value::Float(0.7));
+        assert_eq!(r.values[8], Value::Float(1.4));
         for bad in [
             "mass_scale",
             "=1",

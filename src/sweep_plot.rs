@@ -1,6 +1,7 @@
 //! The heat map of a sweep: one panel per law, the first varied key across, the second up (one
 //! row when there is one key), each cell coloured by the RMS position error on a logarithmic
-//! scale shared by every panel, a cross on each flight that is not stable. With more than two
+//! scale shared by every panel (spanning the stable flights), a cross on each flight that is not
+//! stable. With more than two
 //! keys the map shows the flights at the first value of the others (the title says so).
 
 use std::path::{Path, PathBuf};
@@ -38,9 +39,18 @@ fn values_of(runs: &[RunResult], key: &str) -> Vec<serde_json::Value> {
     out
 }
 
+/// A value as an axis shows it: four significant digits.
 fn label(v: &serde_json::Value) -> String {
     match v {
         serde_json::Value::String(s) => s.clone(),
+        serde_json::Value::Number(n) => match n.as_f64() {
+            Some(x) if x != 0.0 && x.fract() != 0.0 => {
+                let s = format!("{x:.3e}");
+                let back: f64 = s.parse().unwrap_or(x);
+                format!("{back}")
+            }
+            _ => n.to_string(),
+        },
         other => other.to_string(),
     }
 }
@@ -94,11 +104,22 @@ fn draw(runs: &[RunResult], keys: &[String], title: &str, out: &Path) -> Result<
                 && rest.iter().all(|(k, v)| r.values.get(*k) == Some(v))
         })
     };
-    let finite: Vec<f64> = runs
+    // The colours span the stable flights (a diverged one, crossed anyway, would squash them),
+    // or every flight when none is stable.
+    let positive = |v: &f64| v.is_finite() && *v > 0.0;
+    let mut finite: Vec<f64> = runs
         .iter()
+        .filter(|r| r.stable)
         .map(|r| r.rms_position_error_m)
-        .filter(|v| v.is_finite() && *v > 0.0)
+        .filter(positive)
         .collect();
+    if finite.is_empty() {
+        finite = runs
+            .iter()
+            .map(|r| r.rms_position_error_m)
+            .filter(positive)
+            .collect();
+    }
     let (lo, hi) = if finite.is_empty() {
         (1e-3, 1.0)
     } else {

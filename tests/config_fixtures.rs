@@ -26,3 +26,19 @@ fn the_example_config_lists_every_default() {
         assert_eq!(a.position_gains, b.position_gains, "{law}");
     }
 }
+
+#[test]
+fn every_configuration_file_shipped_parses() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            Config::load(Some(&path)).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "{n} files");
+    let noisy = Config::load(Some(&dir.join("sensor-noise.toml"))).unwrap();
+    assert!(noisy.disturbance.measurement_errors());
+}

@@ -74,6 +74,18 @@ def main(hil):
         print(f"{'ok' if res < 1e-9 else 'MISMATCH':8} {law} riccati_residual {res:.2e} < 1e-9")
         if not res < 1e-9:
             failures.append(f"{law} residual")
+    # lqi: the same pair augmented with the integrals of x, y, z and psi, Q = 0.1 I16.
+    aa = np.zeros((16, 16))
+    aa[:12, :12] = a
+    for i, s in enumerate([0, 1, 2, 8]):
+        aa[12 + i, s] = 1.0
+    ba = np.vstack([b, np.zeros((4, 4))])
+    ki, _ = lqr(aa, ba, 0.1 * np.eye(16), R)
+    rep = hil_gains(hil, "lqi")
+    close("lqi K", rep["K"], ki)
+    close("lqi eigenvalues", sorted_eig(rep["eigenvalues"]).view(float), sorted_eig(np.linalg.eigvals(aa - ba @ ki)).view(float))
+    if not rep["riccati_residual"] < 1e-9:
+        failures.append("lqi residual")
     rep = hil_gains(hil, "dlqr")
     subs = {"x_theta": ([0, 3, 7, 10], 2), "y_phi": ([1, 4, 6, 9], 1), "z": ([2, 5], 0), "psi": ([8, 11], 3)}
     for s in rep["subsystems"]:
