@@ -19,7 +19,7 @@
 //!     laws: vec![LawKind::Lqr, LawKind::Lqi],
 //!     axes: vec![Axis::parse("disturbance.mass_scale=1.2").unwrap()],
 //!     reference: Reference::paper(),
-//!     timing: Timing::new(1000.0, 1000.0, 30.0).unwrap(),
+//!     timing: Timing::new(1000.0, 1000.0, 60.0).unwrap(),
 //!     seed: None,
 //!     base: Base::defaults(),
 //! };
