@@ -1,5 +1,5 @@
 //! The `hil` command line's library: its subcommands ([`cli`]), configuration, the one-process
-//! simulation, the run log and its figures. The binary (`src/main.rs`) only installs the
+//! simulation, sweeps of it, the run log and its figures. The binary (`src/main.rs`) only installs the
 //! counting allocator and calls [`cli`]; a user's own controller program calls
 //! [`controller_main`] to be a controller process with the options of `hil controller`.
 
@@ -7,6 +7,8 @@ pub mod cli;
 pub mod config;
 pub mod plot;
 pub mod sim;
+pub mod sweep;
+pub mod sweep_plot;
 
 /// Shared with the processes; re-exported where `hil sim` users found them.
 pub use hil_common::{flight_stats, runlog};

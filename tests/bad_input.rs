@@ -239,6 +239,8 @@ enum Accepts {
     OneOf(&'static [&'static str]),
     /// true or false.
     Bool,
+    /// A whole number >= 0, at most this.
+    Whole(i64),
 }
 
 /// Every key's domain. A key of the example that is not here fails the test.
@@ -250,10 +252,12 @@ fn accepts(path: &str) -> Option<Accepts> {
         ("plant", "ground") => Bool,
         ("plant", "m" | "ix" | "iy" | "iz" | "b" | "d" | "l" | "g" | "omega_max") => Positive,
         ("disturbance", "force") => Finite,
-        ("disturbance", "force_t0") => NonNegative,
-        ("disturbance", "mass_scale" | "inertia_scale") => Positive,
-        ("lqr", "q") => NonNegative,
-        ("lqr", "r") => Positive,
+        ("disturbance", "force_t0" | "gust" | "noise") => NonNegative,
+        ("disturbance", "mass_scale" | "inertia_scale" | "gust_tau") => Positive,
+        ("disturbance", "delay_steps") => Whole(100_000),
+        ("disturbance", "seed") => Whole(i64::MAX),
+        ("lqr" | "lqi", "q") => NonNegative,
+        ("lqr" | "lqi", "r") => Positive,
         ("dlqr.x_theta" | "dlqr.y_phi" | "dlqr.z" | "dlqr.psi", "q") => NonNegative,
         ("dlqr.x_theta" | "dlqr.y_phi" | "dlqr.z" | "dlqr.psi", "r") => Positive,
         ("fl", "design") => OneOf(&["table", "lqr"]),
@@ -267,6 +271,8 @@ fn accepts(path: &str) -> Option<Accepts> {
 fn law_for(path: &str) -> &'static str {
     if path.starts_with("dlqr") {
         "dlqr"
+    } else if path.starts_with("lqi") {
+        "lqi"
     } else if path.starts_with("fl") {
         "fl"
     } else {
@@ -278,7 +284,7 @@ fn law_for(path: &str) -> &'static str {
 /// design, a law's weights only their own.
 fn extreme_laws(path: &str) -> Vec<&'static str> {
     if path.starts_with("plant") || path.starts_with("disturbance") {
-        vec!["lqr", "dlqr", "fl"]
+        vec!["lqr", "dlqr", "fl", "lqi"]
     } else {
         vec![law_for(path)]
     }
@@ -418,13 +424,30 @@ fn wrong_types(v: &Value) -> Vec<(&'static str, Value)> {
 }
 
 /// Out-of-range values of a number of this domain.
-fn out_of_range(a: Accepts) -> Vec<f64> {
+fn out_of_range(a: Accepts) -> Vec<Value> {
     let not_finite = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+    let floats = |v: &[f64]| v.iter().map(|x| Value::Float(*x)).collect::<Vec<_>>();
     match a {
-        Accepts::Positive => [&not_finite[..], &[-1.0, 0.0, -0.0, -1e300]].concat(),
-        Accepts::NonNegative => [&not_finite[..], &[-1.0, -1e-300, -1e300]].concat(),
-        Accepts::Finite => not_finite.to_vec(),
+        Accepts::Positive => floats(&[&not_finite[..], &[-1.0, 0.0, -0.0, -1e300]].concat()),
+        Accepts::NonNegative => floats(&[&not_finite[..], &[-1.0, -1e-300, -1e300]].concat()),
+        Accepts::Finite => floats(&not_finite),
         Accepts::OneOf(_) | Accepts::Bool => vec![],
+        Accepts::Whole(max) => {
+            let mut v = floats(&[&not_finite[..], &[0.5, 1.0, -1.0]].concat());
+            v.extend([Value::Integer(-1), Value::Integer(i64::MIN)]);
+            if max < i64::MAX {
+                v.push(Value::Integer(max + 1));
+            }
+            v
+        }
+    }
+}
+
+/// Finite, in-domain values at the ends of a domain: the flight must fly or refuse them.
+fn extremes(a: Accepts) -> Vec<Value> {
+    match a {
+        Accepts::Whole(max) => vec![Value::Integer(max), Value::Integer(0)],
+        _ => EXTREMES.iter().map(|x| Value::Float(*x)).collect(),
     }
 }
 
@@ -486,7 +509,7 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
         });
     };
     for base in [&example, &commented] {
-        for law in ["lqr", "dlqr", "fl"] {
+        for law in ["lqr", "dlqr", "fl", "lqi"] {
             case(
                 "valid base (sanity)",
                 "the example".into(),
@@ -543,7 +566,7 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                 for i in 0..items.len() {
                     for bad in out_of_range(domain) {
                         let mut v = items.clone();
-                        v[i] = Value::Float(bad);
+                        v[i] = bad;
                         let v = arr(v);
                         let what = format!("{path} = {}", shown(&v));
                         let name = format!("{path}[{i}]");
@@ -551,19 +574,20 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                         case("config: out of range", what, &doc, law, refused(&[&name]));
                     }
                 }
-                for x in EXTREMES {
+                for x in extremes(domain) {
                     let mut v = items.clone();
-                    v[0] = Value::Float(x);
+                    v[0] = x;
                     let v = arr(v);
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
                     for law in extreme_laws(path) {
+                        // The key, or its element (`disturbance.noise[0]`).
                         case(
                             "config: extreme (robustness)",
                             what.clone(),
                             &doc,
                             law,
-                            Expect::FlownOrRefused(vec![format!("`{path}`")]),
+                            Expect::FlownOrRefused(vec![format!("`{path}")]),
                         );
                     }
                 }
@@ -580,14 +604,12 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
                 }
             }
             (_, _) => {
-                for bad in out_of_range(domain) {
-                    let v = Value::Float(bad);
+                for v in out_of_range(domain) {
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
                     case("config: out of range", what, &doc, law, refused(&[path]));
                 }
-                for x in EXTREMES {
-                    let v = Value::Float(x);
+                for v in extremes(domain) {
                     let what = format!("{path} = {}", shown(&v));
                     let doc = with(base, path, v);
                     for law in extreme_laws(path) {
@@ -770,6 +792,12 @@ enum Kind {
     Prefix,
     /// A command line whose program must exist and be executable.
     CommandLine,
+    /// A length in metres > 0.
+    Metres,
+    /// `hil sweep --vary KEY=V1,V2,…|KEY=A:B:N`.
+    Vary,
+    /// `hil sweep --margin KEY[=LO:HI]`.
+    Margin,
     /// Exempt: every value is a valid value (the reason is given).
     Exempt(&'static str),
 }
@@ -822,6 +850,10 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--out-dir", "DIR") => OutputDir,
         ("--port", "PORT") => Port,
         ("--controller-cmd", "CMD") => CommandLine,
+        ("--jobs", "N") => Count,
+        ("--tolerance", "M") => Metres,
+        ("--vary", "KEY=VALUES") => Vary,
+        ("--margin", "KEY[=LO:HI]") => Margin,
         _ => return None,
     })
 }
@@ -1052,6 +1084,69 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
             ],
         ]
         .concat(),
+        Kind::Metres => [
+            v("option: wrong type", &not_a_number),
+            v(
+                "option: out of range",
+                &["-1", "0", "-0", "nan", "inf", "-inf", "-1e300"],
+            ),
+        ]
+        .concat(),
+        Kind::Vary => [
+            v(
+                "option: wrong type",
+                &[
+                    "abc",
+                    "",
+                    "=1",
+                    "disturbance.mass_scale",
+                    "disturbance.mass_scale=",
+                    "disturbance.mass_scale=1,,2",
+                    "disturbance.mass_scale=abc",
+                    "disturbance.mass_scale=1:2",
+                    "disturbance.mass_scale=1:2:x",
+                    "disturbance.force[x]=1",
+                    "plant.bogus_key=1",
+                    "bogus.m=1",
+                    "plant.m.x=1",
+                ],
+            ),
+            v(
+                "option: out of range",
+                &[
+                    "disturbance.mass_scale=1,-1",
+                    "disturbance.mass_scale=0:1:2",
+                    "disturbance.mass_scale=1:2:0",
+                    "disturbance.mass_scale=1:2:99999999",
+                    "disturbance.mass_scale=nan",
+                    "disturbance.force[3]=1",
+                    "disturbance.delay_steps=1.5",
+                    "disturbance.delay_steps=100001",
+                    "disturbance.noise=1000",
+                ],
+            ),
+        ]
+        .concat(),
+        Kind::Margin => [
+            v(
+                "option: wrong type",
+                &[
+                    "abc",
+                    "",
+                    "plant.bogus_key",
+                    "disturbance.mass_scale=",
+                    "disturbance.mass_scale=1",
+                    "disturbance.mass_scale=a:b",
+                    "fl.design",
+                    "plant.omega_max",
+                ],
+            ),
+            v(
+                "option: out of range",
+                &["disturbance.mass_scale=2:1", "disturbance.mass_scale=nan:1"],
+            ),
+        ]
+        .concat(),
         Kind::Exempt(_) => vec![],
     }
 }
@@ -1112,6 +1207,10 @@ fn base_args(sub: &str, fx: &Fixture) -> Option<Base> {
             v
         }),
         "plant" | "controller" => (vec![], peer()),
+        "sweep" => (
+            vec![],
+            vec![("--laws", s("lqr")), ("--duration", s("0.01"))],
+        ),
         "clean" => (vec![], vec![("--json", String::new())]),
         "contract" => (vec![], vec![("--json", String::new())]),
         "bridge" => (vec![], {
@@ -1221,7 +1320,7 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
         let (args, domain) = invocation(sub, &fx, &options, None, &[]);
         // The base itself is valid: what follows is refused for the one bad value alone.
         let expect = match sub {
-            "sim" | "gains" | "plot" | "run" | "clean" | "contract" => Expect::Accepted,
+            "sim" | "gains" | "plot" | "run" | "clean" | "contract" | "sweep" => Expect::Accepted,
             _ => Expect::NotRefused,
         };
         if sub != "bench" {

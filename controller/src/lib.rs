@@ -3,6 +3,7 @@
 //! * [`linearize`]: the tangent linearization at hover, A (12×12) and B (12×4).
 //! * [`riccati`]: a CARE solver on nalgebra (matrix sign function + Newton–Kleinman).
 //! * [`lqr`], [`dlqr`]: centralized and decentralized LQR.
+//! * [`lqi`]: LQR with integral action on the x, y, z and ψ errors (beyond the paper).
 //! * [`fl`]: feedback linearization, with (`fl`) and without (`fl-paper`) the rate feedforward.
 //! * [`reference`]: the paper's trajectory, steps, or a waypoint file.
 //! * [`controller`]: the [`Controller`] trait, what the controller process runs: the paper's laws
@@ -13,7 +14,7 @@
 //! use hil_plant::{Params, Plant, PlantOptions};
 //!
 //! let params = Params::default();
-//! let ctl = PaperController::new(LawKind::Fl, &params, &ControllerConfig::default(), Reference::paper())
+//! let mut ctl = PaperController::new(LawKind::Fl, &params, &ControllerConfig::default(), Reference::paper())
 //!     .unwrap();
 //! let mut plant = Plant::new(params, PlantOptions::default()).unwrap();
 //! for _ in 0..12_000 {
@@ -36,6 +37,7 @@ pub mod fl;
 pub mod gains;
 pub mod law;
 pub mod linearize;
+pub mod lqi;
 pub mod lqr;
 pub mod node;
 pub mod riccati;

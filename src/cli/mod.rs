@@ -17,6 +17,7 @@ mod run;
 mod sim;
 mod soak;
 mod stdout;
+mod sweep;
 
 use std::process::ExitCode;
 
@@ -33,6 +34,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     Sim(sim::SimArgs),
+    Sweep(sweep::SweepArgs),
     Run(run::RunCmdArgs),
     Bench(bench::BenchArgs),
     Bridge(bridge::BridgeArgs),
@@ -84,6 +86,7 @@ where
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Sim(args) => sim::run(args),
+        Command::Sweep(args) => sweep::run(args),
         Command::Run(args) => run::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Bridge(args) => {
