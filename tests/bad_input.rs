@@ -248,7 +248,7 @@ fn accepts(path: &str) -> Option<Accepts> {
     use Accepts::*;
     let (table, key) = path.rsplit_once('.')?;
     Some(match (table, key) {
-        ("plant", "j_tp") => NonNegative,
+        ("plant", "j_tp" | "motor_tau") => NonNegative,
         ("plant", "ground") => Bool,
         ("plant", "m" | "ix" | "iy" | "iz" | "b" | "d" | "l" | "g" | "omega_max") => Positive,
         ("disturbance", "force") => Finite,
