@@ -72,6 +72,18 @@ pub fn spin_until_ns(deadline_ns: u64) {
     }
 }
 
+/// Context switches of the calling thread so far: (voluntary, involuntary). An involuntary
+/// switch is the scheduler taking the CPU from a loop that wanted to keep it.
+pub fn thread_context_switches() -> (u64, u64) {
+    // Safety: getrusage fills the struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut ru) };
+    if rc != 0 {
+        return (0, 0);
+    }
+    (ru.ru_nvcsw as u64, ru.ru_nivcsw as u64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -108,16 +120,4 @@ mod tests {
         assert!(monotonic_ns() >= deadline);
         spin_until_ns(0);
     }
-}
-
-/// Context switches of the calling thread so far: (voluntary, involuntary). An involuntary
-/// switch is the scheduler taking the CPU from a loop that wanted to keep it.
-pub fn thread_context_switches() -> (u64, u64) {
-    // Safety: getrusage fills the struct we own.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut ru) };
-    if rc != 0 {
-        return (0, 0);
-    }
-    (ru.ru_nvcsw as u64, ru.ru_nivcsw as u64)
 }

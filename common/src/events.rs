@@ -27,6 +27,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::SyncSender;
 use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -290,19 +291,41 @@ pub fn init_output(role: &'static str, path: Option<&Path>) -> io::Result<()> {
     Ok(())
 }
 
+/// Where the records also go, beside the events output: the recording of the process (its MCAP
+/// file and live view), when it has one ([`set_tap`]).
+static TAP: Mutex<Option<SyncSender<EventRecord>>> = Mutex::new(None);
+
+/// Sends every record from now on also to `tap` (`None`: no longer); a record the tap has no
+/// room for is not waited for.
+pub fn set_tap(tap: Option<SyncSender<EventRecord>>) {
+    if let Ok(mut t) = TAP.lock() {
+        *t = tap;
+    }
+}
+
+/// The role of this process's events (`plant`, `controller`, ...), once its output is open.
+pub fn role() -> &'static str {
+    OUTPUT.get().map_or("", |o| o.role)
+}
+
 /// Writes one record now, from any thread but a loop's (it locks and does I/O).
 pub fn record_at(t_ns: u64, kind: EventKind) {
-    let Some(out) = OUTPUT.get() else { return };
+    let tap = TAP.lock().ok().and_then(|t| t.clone());
+    let out = OUTPUT.get();
+    let rec = EventRecord {
+        t_ns,
+        role: role().into(),
+        pid: std::process::id(),
+        kind,
+    };
+    if let Some(tap) = tap {
+        let _ = tap.try_send(rec.clone());
+    }
+    let Some(out) = out else { return };
     let Ok(mut file) = out.file.lock() else {
         return;
     };
     let Some(f) = file.as_mut() else { return };
-    let rec = EventRecord {
-        t_ns,
-        role: out.role.into(),
-        pid: std::process::id(),
-        kind,
-    };
     // A reader that went away (a supervisor killed) must not stop the process: the write is
     // best effort.
     if let Ok(line) = serde_json::to_string(&rec) {
