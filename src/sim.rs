@@ -78,6 +78,8 @@ pub struct SimOutcome {
     pub summary: SimSummary,
     /// Every `decimate`-th row, when asked for.
     pub rows: Vec<RunRow>,
+    /// CLOCK_MONOTONIC when each row was stepped (ns): a recording's publish times.
+    pub row_ns: Vec<u64>,
 }
 
 /// Flies `flight`; keeps every `record_every`-th row of the log if set.
@@ -92,6 +94,7 @@ pub fn run(flight: &Flight, record_every: Option<u64>) -> Result<SimOutcome, Sim
         None => Vec::new(),
     };
     let decimate = record_every.unwrap_or(u64::MAX).max(1);
+    let mut row_ns = Vec::with_capacity(rows.capacity());
 
     let started = Instant::now();
     for k in 0..=timing.steps {
@@ -106,6 +109,7 @@ pub fn run(flight: &Flight, record_every: Option<u64>) -> Result<SimOutcome, Sim
         stats.record(t, plant.state(), &r, plant.rotor_speeds());
         if record_every.is_some() && k.is_multiple_of(decimate) {
             rows.push(plant.log_row(&r));
+            row_ns.push(hil_common::clock::monotonic_ns());
         }
         if plant.has_diverged() {
             stats.diverged(t);
@@ -128,5 +132,9 @@ pub fn run(flight: &Flight, record_every: Option<u64>) -> Result<SimOutcome, Sim
         steps_per_s: plant.steps() as f64 / wall,
         loop_wall_time_s: wall,
     };
-    Ok(SimOutcome { summary, rows })
+    Ok(SimOutcome {
+        summary,
+        rows,
+        row_ns,
+    })
 }

@@ -785,7 +785,9 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--baselines", "BASELINES") => List("udp"),
         ("--cpus", "P,C") | ("--bridge-cpus", "B,V") => CpuPair,
         ("--origin", "LAT,LON,ALT") => Origin,
-        ("--bind", "ADDR") => SocketAddr,
+        ("--bind", "ADDR") | ("--foxglove", "[ADDR]") => SocketAddr,
+        ("--foxglove-rate", "HZ") => Rate,
+        ("--mcap", "FILE.mcap") => OutputFile,
         ("--cmd-timeout" | "--state-timeout", "DURATION") => HumanDuration,
         ("--link", "URL") => Link,
         ("--config", "FILE.toml") => InputFile,
@@ -1040,11 +1042,16 @@ fn options_of(sub: &str) -> Vec<(String, Option<String>)> {
         let Some(name) = words.next().filter(|w| w.starts_with("--") && w.len() > 2) else {
             continue;
         };
-        let placeholder = words
-            .next()
-            .and_then(|w| w.strip_prefix('<'))
-            .and_then(|w| w.strip_suffix('>'))
-            .map(String::from);
+        // `<V>`: a value; `[<V>]`: an optional value, kept as `[V]`.
+        let placeholder = words.next().and_then(|w| {
+            if let Some(v) = w.strip_prefix("[<").and_then(|w| w.strip_suffix(">]")) {
+                Some(format!("[{v}]"))
+            } else {
+                w.strip_prefix('<')
+                    .and_then(|w| w.strip_suffix('>'))
+                    .map(String::from)
+            }
+        });
         out.push((name.to_owned(), placeholder));
     }
     assert!(out.iter().any(|(n, _)| n == "--help"), "{sub}: {text}");
@@ -1256,16 +1263,18 @@ fn every_option_of_every_subcommand_with_a_wrong_type_an_out_of_range_value_or_a
                 untabled.push(format!("hil {sub} {name} <{placeholder}>"));
                 continue;
             };
-            // The value left out.
-            let (args, domain) =
-                invocation(sub, &fx, &options, Some(name), std::slice::from_ref(name));
-            cases.push(Case {
-                kind: "option: missing value",
-                what: name.clone(),
-                args,
-                expect: Expect::Refused(vec![name.clone()]),
-                _domain: domain,
-            });
+            // The value left out (an optional value may be).
+            if !placeholder.starts_with('[') {
+                let (args, domain) =
+                    invocation(sub, &fx, &options, Some(name), std::slice::from_ref(name));
+                cases.push(Case {
+                    kind: "option: missing value",
+                    what: name.clone(),
+                    args,
+                    expect: Expect::Refused(vec![name.clone()]),
+                    _domain: domain,
+                });
+            }
             if let Kind::Exempt(why) = kind {
                 exempt.push(format!("hil {sub} {name}: {why}"));
             }

@@ -10,10 +10,12 @@ use std::time::Duration;
 
 use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
+use hil_common::flight_channels::StepFigures;
 use hil_common::flight_stats::FlightStats;
 use hil_common::histogram::{LatencyHistogram, LatencySummary};
-use hil_common::log_writer::spawn_writer;
+use hil_common::log_writer::spawn_for;
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
+use hil_common::recording::{Recording, RecordingFigures};
 use hil_common::reference::Reference;
 use hil_common::report::{FlightSummary, histogram_map};
 use hil_common::runlog::RunLogError;
@@ -53,6 +55,8 @@ pub struct VehicleOptions {
     pub peer_timeout: Duration,
     /// Put the round-trip histogram whole into the report (for `hil bench`).
     pub export_histograms: bool,
+    /// The MCAP file and the live view, opened by the caller before the flight.
+    pub recording: Option<Recording>,
 }
 
 #[derive(Debug, Error)]
@@ -97,6 +101,9 @@ pub struct VehicleReport {
     /// Every histogram whole (base64 V2), when asked for (`--histograms`): for `hil bench`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub histograms: Option<std::collections::BTreeMap<String, String>>,
+    /// What the recording (`--mcap`, `--foxglove`) wrote and streamed, if there is one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<RecordingFigures>,
 }
 
 struct Vehicle<'a> {
@@ -119,6 +126,9 @@ struct Vehicle<'a> {
     armed: bool,
     overruns: u64,
     next_status_ns: u64,
+    /// For the recording: how late this tick woke (free), the last round trip (lockstep).
+    tick_late_ns: Option<u64>,
+    round_trip_ns: Option<u64>,
 }
 
 /// How often a vehicle waiting for its first command sends its state again (ns).
@@ -137,9 +147,8 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
             ground: opts.ground,
         },
     )?;
-    let (rows, writer) = match &opts.log {
-        Some(l) => {
-            let (mut sink, w) = spawn_writer(&l.path, l.decimate, 60_000)?;
+    let (rows, writer) = match spawn_for(opts.log.as_ref(), opts.recording.as_ref(), 60_000)? {
+        Some((mut sink, w)) => {
             sink.wait_when_full(opts.sync == SyncMode::Lockstep);
             (Some(sink), Some(w))
         }
@@ -165,6 +174,8 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         armed: false,
         overruns: 0,
         next_status_ns: 0,
+        tick_late_ns: None,
+        round_trip_ns: None,
     };
     let started = monotonic_ns();
     let ended = match opts.sync {
@@ -174,8 +185,12 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
     let events = logger.finish();
     let ended = ended?;
     let wall = (monotonic_ns() - started) as f64 / 1e9;
+    let dropped_rows = v.rows.as_ref().map_or(0, |r| r.dropped());
     drop(v.rows.take());
-    let log_rows = writer.map(|w| w.finish()).transpose()?;
+    let log_end = writer
+        .map(|w| w.finish_all(ended, dropped_rows))
+        .transpose()?;
+    let log_rows = log_end.as_ref().and_then(|e| e.csv_rows);
     let steps = v.plant.steps();
     Ok(VehicleReport {
         summary: FlightSummary {
@@ -208,6 +223,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         histograms: opts
             .export_histograms
             .then(|| histogram_map(&[("round_trip_ns", &v.round_trip)])),
+        recording: log_end.and_then(|e| e.recording),
     })
 }
 
@@ -268,6 +284,24 @@ impl Vehicle<'_> {
 
     fn record(&mut self) -> bool {
         let r = self.opts.reference.sample(self.plant.time());
+        if let Some(rows) = &mut self.rows {
+            let free = self.opts.sync != SyncMode::Lockstep;
+            rows.note(
+                if self.armed {
+                    0
+                } else {
+                    hil_common::messages::flags::FAILSAFE
+                },
+                None,
+                StepFigures {
+                    wake_late_ns: self.tick_late_ns,
+                    latency_ns: self.round_trip_ns.take(),
+                    compute_ns: None,
+                    overruns: free.then_some(self.overruns),
+                    late: 0,
+                },
+            );
+        }
         let diverged = record_step(&self.plant, &r, &mut self.stats, self.rows.as_mut());
         self.status();
         diverged
@@ -398,7 +432,9 @@ impl Vehicle<'_> {
             let Some(cmd) = self.wait_command(&wanted, false)? else {
                 return Ok("signal");
             };
-            self.round_trip.record(monotonic_ns() - self.sent_ns);
+            let round_trip = monotonic_ns() - self.sent_ns;
+            self.round_trip.record(round_trip);
+            self.round_trip_ns = Some(round_trip);
             last_frame = cmd.frame_count.or(last_frame);
             self.apply(&cmd);
             if self.record() {
@@ -426,7 +462,8 @@ impl Vehicle<'_> {
         let omega_max = self.opts.params.omega_max;
         pacer.start();
         loop {
-            pacer.wait();
+            let tick = pacer.wait();
+            self.tick_late_ns = Some(tick.woke_ns.saturating_sub(tick.deadline_ns));
             let mut newest = None;
             while let Some(n) = self.recv(Duration::ZERO)? {
                 self.codec

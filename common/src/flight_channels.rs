@@ -41,8 +41,8 @@ pub struct StepFigures {
     /// The controller's compute for the command of this step (State read → command written), as
     /// the command carries it.
     pub compute_ns: Option<u64>,
-    /// Missed ticks so far.
-    pub overruns: u64,
+    /// Missed ticks so far (`None`: not known where the step is recorded).
+    pub overruns: Option<u64>,
     /// Ticks so far that missed their sample (the plant's commands, the controller's States).
     pub late: u64,
 }
@@ -211,7 +211,7 @@ impl Channel {
                         "compute_ns",
                         nullable("the controller's compute for this step's command"),
                     ),
-                    ("overruns", integer("missed ticks so far")),
+                    ("overruns", nullable("missed ticks so far")),
                     ("late", integer("ticks so far that missed their sample")),
                 ]),
             ),
@@ -414,7 +414,7 @@ impl Encoder {
                 o.opt_int("wake_late_ns", f.wake_late_ns);
                 o.opt_int("latency_ns", f.latency_ns);
                 o.opt_int("compute_ns", f.compute_ns);
-                o.int("overruns", f.overruns);
+                o.opt_int("overruns", f.overruns);
                 o.int("late", f.late);
             }
             Channel::Tf => {
@@ -558,7 +558,7 @@ mod tests {
                 wake_late_ns: Some(12),
                 latency_ns: None,
                 compute_ns: Some(800),
-                overruns: 2,
+                overruns: Some(2),
                 late: 3,
             },
             ..Sample::default()

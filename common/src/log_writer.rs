@@ -170,6 +170,20 @@ pub fn spawn_writer(
     spawn(Some(path), None, decimate, capacity)
 }
 
+/// The writer of a process that keeps the CSV log `log`, the recording `recording`, both, or
+/// neither (`None`): what every node starts before its loop.
+pub fn spawn_for(
+    log: Option<&LogOptions>,
+    recording: Option<&Recording>,
+    capacity: usize,
+) -> Result<Option<(RowSink, LogWriter)>, RunLogError> {
+    if log.is_none() && recording.is_none() {
+        return Ok(None);
+    }
+    let decimate = log.map_or_else(|| recording.map_or(1, Recording::decimate), |l| l.decimate);
+    spawn(log.map(|l| l.path.as_path()), recording, decimate, capacity).map(Some)
+}
+
 /// [`spawn_writer`] for what a process keeps: the CSV log (`csv`), the recording, or both (at
 /// least one). The recording's MCAP file is taken by this writer.
 pub fn spawn(

@@ -44,6 +44,7 @@ struct Inner {
     mcap: Mutex<Option<McapLog>>,
     live: Option<LiveServer>,
     live_period_ns: u64,
+    decimate: u64,
 }
 
 impl std::fmt::Debug for Recording {
@@ -72,10 +73,12 @@ pub struct McapFileFigures {
 }
 
 impl Recording {
-    /// Opens what is asked for: the MCAP file `mcap` (with `meta`, what is flown, as its `hil`
-    /// metadata) and the live view `live` (its `serverInfo` naming `role`); `None` if neither.
+    /// Opens what is asked for: the MCAP file `mcap`, keeping every `decimate`-th step (with
+    /// `meta`, what is flown, as its `hil` metadata), and the live view `live` (its `serverInfo`
+    /// naming `role`); `None` if neither.
     pub fn open(
         mcap: Option<&Path>,
+        decimate: u64,
         live: Option<LiveOptions>,
         role: &str,
         meta: &BTreeMap<String, String>,
@@ -113,8 +116,14 @@ impl Recording {
                 mcap: Mutex::new(log),
                 live: server,
                 live_period_ns: live.map_or(0, |l| (1e9 / l.rate_hz).round().max(1.0) as u64),
+                decimate: decimate.max(1),
             }),
         }))
+    }
+
+    /// The MCAP file keeps every `decimate`-th step.
+    pub fn decimate(&self) -> u64 {
+        self.inner.decimate
     }
 
     /// The MCAP file, for the one writer that writes it.

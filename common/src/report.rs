@@ -96,6 +96,9 @@ pub struct ProcessFigures {
     /// Every histogram whole (base64 V2), when asked for (`--histograms`): for `hil bench`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub histograms: Option<std::collections::BTreeMap<String, String>>,
+    /// What the recording (`--mcap`, `--foxglove`) wrote and streamed, if there is one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<crate::recording::RecordingFigures>,
 }
 
 /// `{name: base64 V2 histogram}` for [`ProcessFigures::histograms`].

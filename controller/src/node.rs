@@ -17,13 +17,15 @@ use std::time::Duration;
 use hil_common::alloc_count;
 use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
+use hil_common::flight_channels::StepFigures;
 use hil_common::freshness::Freshness;
 use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
-use hil_common::log_writer::{LogOptions, RowSink, spawn_writer};
+use hil_common::log_writer::{LogOptions, RowSink, spawn_for};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
+use hil_common::recording::Recording;
 use hil_common::report::{ProcessFigures, histogram_map};
 use hil_common::rt::{self, RtError, RtRequest};
 use hil_common::runlog::{RunLogError, RunRow};
@@ -56,6 +58,8 @@ pub struct ControllerNodeOptions {
     pub export_histograms: bool,
     /// The controller's own run log: each State as it was received, and the command sent.
     pub log: Option<LogOptions>,
+    /// The MCAP file and the live view, opened by the caller before the flight.
+    pub recording: Option<Recording>,
 }
 
 #[derive(Debug, Error)]
@@ -223,9 +227,9 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
     let (events, logger) = spawn_logger("controller", EVENT_RING);
-    let (rows, writer) = match &opts.log {
-        Some(log) => {
-            let (mut sink, writer) = spawn_writer(&log.path, log.decimate, LOG_RING_ROWS)?;
+    let (rows, writer) = match spawn_for(opts.log.as_ref(), opts.recording.as_ref(), LOG_RING_ROWS)?
+    {
+        Some((mut sink, writer)) => {
             // Lockstep has no deadline: wait for the writer rather than lose a row.
             sink.wait_when_full(opts.sync == SyncMode::Lockstep);
             (Some(sink), Some(writer))
@@ -327,14 +331,18 @@ fn run_on<L: Link<RotorCommand, StateMsg>>(
                 ("step_ns", step),
             ])
         }),
+        recording: None,
     };
     let last_sim_time = lp.last_sim_time;
     drop(lp.rows.take());
     drop(lp);
     drop(grant);
-    let log_rows = writer
-        .map(|w| w.finish_with_end(&process.ended, process.dropped_log_rows))
+    let log_end = writer
+        .map(|w| w.finish_all(&process.ended, process.dropped_log_rows))
         .transpose()?;
+    let mut process = process;
+    process.recording = log_end.as_ref().and_then(|e| e.recording.clone());
+    let log_rows = log_end.and_then(|e| e.csv_rows);
     Ok(ControllerReport {
         process,
         last_sim_time,
@@ -379,6 +387,17 @@ impl<L: Link<RotorCommand, StateMsg>> Loop<'_, L> {
         let cmd = self.ctl.step_with(&r, &s.x, &s.omega);
         let written_ns = monotonic_ns();
         let compute_ns = written_ns - read_ns;
+        // For the recording: the State's flags and rotor speeds, and this step's figures.
+        if let Some(rows) = &mut self.rows {
+            let figures = StepFigures {
+                wake_late_ns: None,
+                latency_ns: Some(read_ns.saturating_sub(s.publish_ns)),
+                compute_ns: Some(compute_ns),
+                overruns: None,
+                late: self.states.late(),
+            };
+            rows.note(s.flags, Some(s.omega), figures);
+        }
         let mut f = 0;
         if cmd.saturated {
             f |= flags::SATURATED;

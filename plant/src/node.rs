@@ -17,15 +17,17 @@ use std::time::Duration;
 use hil_common::alloc_count;
 use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
+use hil_common::flight_channels::StepFigures;
 use hil_common::flight_stats::FlightStats;
 use hil_common::freshness::Freshness;
 use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 pub use hil_common::log_writer::LogOptions;
-use hil_common::log_writer::{RowSink, spawn_writer};
+use hil_common::log_writer::{RowSink, spawn_for};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
+use hil_common::recording::Recording;
 use hil_common::reference::{RefSample, Reference};
 use hil_common::report::{FlightSummary, ProcessFigures, histogram_map};
 use hil_common::rt::{self, RtError, RtRequest};
@@ -94,6 +96,8 @@ pub struct PlantNodeOptions {
     pub log: Option<LogOptions>,
     /// Put every histogram whole into the report (for `hil bench`).
     pub export_histograms: bool,
+    /// The MCAP file and the live view, opened by the caller before the flight.
+    pub recording: Option<Recording>,
 }
 
 #[derive(Debug, Error)]
@@ -246,6 +250,11 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
     /// Whether the plant is in failsafe now.
     failsafe: bool,
     next_status_ns: u64,
+    /// For the recording: how late this tick woke, the pacer's overruns so far, and the latency
+    /// and the controller's compute of the command applied last.
+    tick_late_ns: Option<u64>,
+    overruns: Option<u64>,
+    applied_figures: Option<(u64, u64)>,
 }
 
 /// Records the plant's current step: the flight figures, the log row (if logging) and a
@@ -310,9 +319,9 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
             ground: opts.ground,
         },
     )?;
-    let (rows, writer) = match &opts.log {
-        Some(log) => {
-            let (mut sink, writer) = spawn_writer(&log.path, log.decimate, LOG_RING_ROWS)?;
+    let (rows, writer) = match spawn_for(opts.log.as_ref(), opts.recording.as_ref(), LOG_RING_ROWS)?
+    {
+        Some((mut sink, writer)) => {
             // Flat out, the loop has no deadline to keep and may wait for the writer.
             sink.wait_when_full(opts.sync == SyncMode::Lockstep && !opts.realtime);
             (Some(sink), Some(writer))
@@ -349,6 +358,9 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         commands: Freshness::new(),
         failsafe: false,
         next_status_ns: 0,
+        tick_late_ns: None,
+        overruns: None,
+        applied_figures: None,
     };
     let mut pacer = Pacer::new(PacerConfig::new(opts.timing.period_ns(), opts.wait))?;
     let started = monotonic_ns();
@@ -365,13 +377,15 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
 
     let dropped_rows = lp.rows.as_ref().map_or(0, RowSink::dropped) + lp.events.dropped();
     drop(lp.rows.take());
-    let log_rows = writer
-        .map(|w| w.finish_with_end(ended, dropped_rows))
+    // The events first: the last of them still reach the recording.
+    let events = logger.finish();
+    let log_end = writer
+        .map(|w| w.finish_all(ended, dropped_rows))
         .transpose()?;
+    let log_rows = log_end.as_ref().and_then(|e| e.csv_rows);
     let paced = opts.sync != SyncMode::Lockstep || opts.realtime;
     let ps = pacer.stats();
     let steps = lp.plant.steps();
-    let events = logger.finish();
     let (period, step) = if paced {
         (&ps.period, &ps.step)
     } else {
@@ -423,6 +437,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
                 ("step_ns", step),
             ])
         }),
+        recording: log_end.and_then(|e| e.recording),
     };
     let summary = FlightSummary {
         law: opts.law.clone(),
@@ -482,17 +497,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     #[inline]
     fn publish(&mut self, extra_flags: u32) -> Result<u64, PlantNodeError> {
         let k = self.plant.steps();
-        let request = k.is_multiple_of(self.opts.timing.ratio);
-        let mut f = extra_flags;
-        if request {
-            f |= flags::REQUEST;
-        }
-        if k >= self.opts.timing.steps {
-            f |= flags::END_OF_RUN;
-        }
-        if self.opts.sync == SyncMode::Lockstep {
-            f |= flags::LOCKSTEP;
-        }
+        let f = self.state_flags(extra_flags);
         let seq = self.seq;
         self.link.send(StateMsg {
             seq,
@@ -514,12 +519,35 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         Ok(seq)
     }
 
+    /// The flags of the State of the current step, with `extra`.
+    #[inline]
+    fn state_flags(&self, extra: u32) -> u32 {
+        let k = self.plant.steps();
+        let mut f = extra;
+        if k.is_multiple_of(self.opts.timing.ratio) {
+            f |= flags::REQUEST;
+        }
+        if k >= self.opts.timing.steps {
+            f |= flags::END_OF_RUN;
+        }
+        if self.opts.sync == SyncMode::Lockstep {
+            f |= flags::LOCKSTEP;
+        }
+        f
+    }
+
     #[inline]
     fn apply(&mut self, c: &RotorCommand) {
         // Checked by `admit`: finite and in range, so the plant takes it.
         let _ = self.plant.set_rotor_command(c.omega);
         self.stats.control_update(c.flags & flags::SATURATED != 0);
         self.c.applied += 1;
+        if self.rows.is_some() {
+            self.applied_figures = Some((
+                monotonic_ns().saturating_sub(c.state_publish_ns),
+                c.compute_ns,
+            ));
+        }
     }
 
     /// Every [`STATUS_EVERY_NS`]: the loop's figures so far, for whoever watches the events.
@@ -556,6 +584,21 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     /// [`Loop::record`] with the reference at the current time already sampled.
     #[inline]
     fn record_with(&mut self, r: &RefSample) -> bool {
+        let flags = self.state_flags(if self.failsafe { flags::FAILSAFE } else { 0 });
+        if let Some(rows) = &mut self.rows {
+            let applied = self.applied_figures.take();
+            rows.note(
+                flags,
+                None,
+                StepFigures {
+                    wake_late_ns: self.tick_late_ns,
+                    latency_ns: applied.map(|a| a.0),
+                    compute_ns: applied.map(|a| a.1),
+                    overruns: self.overruns,
+                    late: self.commands.late(),
+                },
+            );
+        }
         record_step(&self.plant, r, &mut self.stats, self.rows.as_mut())
     }
 
@@ -582,7 +625,9 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         alloc_count::arm();
         loop {
             if let Some(p) = pacer.as_deref_mut() {
-                p.wait();
+                let tick = p.wait();
+                self.tick_late_ns = Some(tick.woke_ns.saturating_sub(tick.deadline_ns));
+                self.overruns = Some(p.stats().overruns);
             }
             let iter_start = monotonic_ns();
             let k = self.plant.steps();
@@ -738,7 +783,10 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         pacer.start();
         alloc_count::arm();
         loop {
-            let now = pacer.wait().woke_ns;
+            let tick = pacer.wait();
+            let now = tick.woke_ns;
+            self.tick_late_ns = Some(now.saturating_sub(tick.deadline_ns));
+            self.overruns = Some(pacer.stats().overruns);
             let k = self.plant.steps();
             // The newest fresh command wins; older and foreign ones are counted, not applied.
             let mut fresh = self.take_fresh(now, timeout_ns, last_applied_state)?;

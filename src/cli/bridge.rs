@@ -15,7 +15,7 @@ use hil_common::sync::SyncMode;
 use hil_plant::node::LogOptions;
 
 use super::flight_args::FlightArgs;
-use super::process_args::{DomainArgs, EventsArgs, LoopArgs};
+use super::process_args::{DomainArgs, EventsArgs, LoopArgs, RecordArgs, recording_meta};
 use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -158,7 +158,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
 /// controller ↔ bridge ↔ UDP or serial ↔ vehicle is a whole rig on one machine.
 #[derive(Debug, Args)]
 #[command(after_help = "Example (three shells):\n  \
-    hil vehicle --link udp-listen://127.0.0.1:14560 --sync lockstep --out rig.csv\n  \
+    hil vehicle --link udp-listen://127.0.0.1:14560 --sync lockstep --out rig.csv --mcap rig.mcap\n  \
     hil bridge --link udp://127.0.0.1:14560 --sync lockstep\n  \
     hil controller --sync lockstep")]
 pub struct VehicleArgs {
@@ -171,6 +171,8 @@ pub struct VehicleArgs {
     pub wire: WireArgs,
     #[command(flatten)]
     pub events: EventsArgs,
+    #[command(flatten)]
+    pub record: RecordArgs,
     /// MAVLink: send ODOMETRY (LOCAL_NED / BODY_FRD) instead of HIL_STATE_QUATERNION.
     #[arg(long)]
     pub odometry: bool,
@@ -187,6 +189,13 @@ pub struct VehicleArgs {
 /// Runs the vehicle; how its run ended.
 pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
     let flight = args.flight.flight()?;
+    let meta = recording_meta(
+        "vehicle",
+        &flight.law.to_string(),
+        &flight,
+        args.pace.sync_name(),
+    );
+    let recording = args.record.open("vehicle", args.decimate, &meta)?;
     let opts = VehicleOptions {
         link: args.wire.link.clone(),
         bind: args.wire.bind,
@@ -211,6 +220,7 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
         }),
         peer_timeout: args.pace.peer_timeout(),
         export_histograms: args.pace.histograms,
+        recording,
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {

@@ -9,7 +9,7 @@ use hil_common::shutdown::Shutdown;
 use hil_controller::node::{self, ControllerNodeOptions, default_state_timeout};
 
 use super::flight_args::FlightArgs;
-use super::process_args::{EventsArgs, RtArgs, RunArgs, seconds};
+use super::process_args::{EventsArgs, RecordArgs, RtArgs, RunArgs, recording_meta, seconds};
 use super::report::{controller_json, loop_table};
 use super::{Failure, input, runtime};
 
@@ -20,7 +20,8 @@ use super::{Failure, input, runtime};
     hil plant --sync lockstep --out run.csv      # shell 1\n  \
     hil controller --sync lockstep               # shell 2\n  \
     hil controller --law fl --sync triggered --wait spin --cpu 1 --json\n  \
-    hil controller --sync lockstep --out seen.csv   # what the controller saw and sent")]
+    hil controller --sync lockstep --out seen.csv   # what the controller saw and sent\n  \
+    hil controller --mcap seen.mcap --foxglove 127.0.0.1:8766")]
 pub struct ControllerArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -30,6 +31,8 @@ pub struct ControllerArgs {
     pub rt: RtArgs,
     #[command(flatten)]
     pub events: EventsArgs,
+    #[command(flatten)]
+    pub record: RecordArgs,
     /// No fresh State for this long (s): the plant is lost (counted, an event); a State older
     /// than this is stale (counted, not answered). A State that only misses a tick is late and
     /// counted. Default: 0.1 (or 3 control periods, if longer).
@@ -52,6 +55,12 @@ pub fn options(
 ) -> Result<(hil_controller::Controller, ControllerNodeOptions), Failure> {
     let flight = args.flight.flight()?;
     let controller = flight.controller().map_err(input)?;
+    let meta = recording_meta(
+        "controller",
+        &flight.law.to_string(),
+        &flight,
+        args.run.pace.sync_name(),
+    );
     let wait = args.run.pace.wait.into();
     let state_timeout = match args.state_timeout {
         Some(s) => Duration::from_secs_f64(s),
@@ -75,6 +84,7 @@ pub fn options(
             path,
             decimate: args.decimate,
         }),
+        recording: args.record.open("controller", args.decimate, &meta)?,
     };
     Ok((controller, opts))
 }

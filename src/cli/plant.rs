@@ -9,7 +9,7 @@ use hil_common::sync::SyncMode;
 use hil_plant::node::{self, FailsafeMode, LogOptions, PlantNodeOptions};
 
 use super::flight_args::FlightArgs;
-use super::process_args::{EventsArgs, RtArgs, RunArgs, seconds};
+use super::process_args::{EventsArgs, RecordArgs, RtArgs, RunArgs, recording_meta, seconds};
 use super::report::{loop_table, plant_json};
 use super::sim::summary_table_titled;
 use super::{Failure, input, runtime};
@@ -28,7 +28,8 @@ pub enum FailsafeArg {
 #[command(after_help = "Examples (two shells, the same options):\n  \
     hil plant --sync lockstep --out run.csv      # shell 1\n  \
     hil controller --sync lockstep               # shell 2\n  \
-    hil plant --law fl --cpu 0 --cmd-timeout 0.005 --failsafe zero --json")]
+    hil plant --law fl --cpu 0 --cmd-timeout 0.005 --failsafe zero --json\n  \
+    hil plant --mcap flight.mcap --foxglove      # record for Foxglove and PlotJuggler, and serve it live")]
 pub struct PlantArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -38,6 +39,8 @@ pub struct PlantArgs {
     pub rt: RtArgs,
     #[command(flatten)]
     pub events: EventsArgs,
+    #[command(flatten)]
+    pub record: RecordArgs,
     /// Lockstep: pace the steps at the plant rate instead of flat out.
     #[arg(long)]
     pub realtime: bool,
@@ -73,6 +76,13 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
         None => hil_common::sync::default_lost_timeout(flight.timing.control_period_ns()),
     };
     let wait = args.run.pace.wait.into();
+    let meta = recording_meta(
+        "plant",
+        &flight.law.to_string(),
+        &flight,
+        args.run.pace.sync_name(),
+    );
+    let recording = args.record.open("plant", args.decimate, &meta)?;
     Ok(PlantNodeOptions {
         topics: args.run.topics(),
         ipc: args.run.ipc(),
@@ -102,6 +112,7 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
             path,
             decimate: args.decimate,
         }),
+        recording,
     })
 }
 

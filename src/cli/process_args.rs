@@ -358,3 +358,108 @@ impl RtArgs {
         }
     }
 }
+
+/// The Foxglove live view's rate: messages per second per channel, more than 0 and at most
+/// 10 000 (a loop's rate; the view sends a channel's message at most once per step anyway).
+pub fn live_rate(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of messages per second"))?;
+    if v.is_finite() && v > 0.0 && v <= 10_000.0 {
+        Ok(v)
+    } else {
+        Err(format!("`{s}` must be a rate > 0 and at most 10000 Hz"))
+    }
+}
+
+/// An address to listen on: `IP:PORT` (a name such as `localhost` is not taken, so that what
+/// is exposed is what is written).
+pub fn listen_addr(s: &str) -> Result<std::net::SocketAddr, String> {
+    s.parse()
+        .map_err(|_| format!("`{s}` is not an address IP:PORT (e.g. 127.0.0.1:8765)"))
+}
+
+/// What a process records of its flight beside the CSV log: an MCAP file, a live Foxglove view
+/// (docs/viewing.md).
+#[derive(Debug, Clone, Args)]
+pub struct RecordArgs {
+    /// Record the flight into this MCAP file (Foxglove, PlotJuggler, any MCAP reader): the state,
+    /// the reference, the rotor command, the loop's figures of every step and the events,
+    /// written off the loop; every `--decimate`-th step.
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.mcap")]
+    pub mcap: Option<std::path::PathBuf>,
+    /// Serve the flight live to Foxglove (WebSocket, foxglove.websocket.v1) on ADDR; without a
+    /// value 127.0.0.1:8765. Loopback unless another address is given.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = hil_common::foxglove_live::DEFAULT_ADDR, value_parser = listen_addr)]
+    pub foxglove: Option<std::net::SocketAddr>,
+    /// Messages per second per channel of the live view (decimated from the loop's rate).
+    #[arg(long, value_name = "HZ", default_value_t = 50.0, value_parser = live_rate, requires = "foxglove", allow_hyphen_values = true)]
+    pub foxglove_rate: f64,
+}
+
+impl RecordArgs {
+    /// Opens the recording of process `role` now, before any flight: a path that cannot be
+    /// written or an address that cannot be listened on is bad input.
+    pub fn open(
+        &self,
+        role: &str,
+        decimate: u64,
+        meta: &std::collections::BTreeMap<String, String>,
+    ) -> Result<Option<hil_common::recording::Recording>, super::Failure> {
+        let live = self
+            .foxglove
+            .map(|addr| hil_common::recording::LiveOptions {
+                addr,
+                rate_hz: self.foxglove_rate,
+            });
+        hil_common::recording::Recording::open(self.mcap.as_deref(), decimate, live, role, meta)
+            .map_err(|e| {
+                let what = if matches!(e, hil_common::recording::RecordingError::Listen { .. }) {
+                    "--foxglove"
+                } else {
+                    "--mcap"
+                };
+                super::input(anyhow::Error::new(e).context(what))
+            })
+    }
+
+    /// The same options as arguments, for a supervisor to pass on.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if let Some(p) = &self.mcap {
+            v.extend(["--mcap".into(), p.display().to_string()]);
+        }
+        if let Some(a) = self.foxglove {
+            v.extend([
+                "--foxglove".into(),
+                a.to_string(),
+                "--foxglove-rate".into(),
+                self.foxglove_rate.to_string(),
+            ]);
+        }
+        v
+    }
+}
+
+/// The `hil` metadata of a recording: who recorded what flight.
+pub fn recording_meta(
+    role: &str,
+    law: &str,
+    flight: &hil::sim::Flight,
+    sync: &str,
+) -> std::collections::BTreeMap<String, String> {
+    let t = &flight.timing;
+    [
+        ("role", role.to_owned()),
+        ("law", law.to_owned()),
+        ("reference", flight.reference.name().to_owned()),
+        ("duration_s", t.duration_s.to_string()),
+        ("plant_rate_hz", t.plant_rate_hz.to_string()),
+        ("control_rate_hz", t.control_rate_hz.to_string()),
+        ("sync", sync.to_owned()),
+        ("hil_version", env!("CARGO_PKG_VERSION").to_owned()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_owned(), v))
+    .collect()
+}

@@ -73,7 +73,7 @@ pub fn loop_table_json(procs: &[(&str, Value)]) -> String {
             .collect()
     };
     let counts = |key: &str| -> Vec<String> { procs.iter().map(|(_, v)| count(v, key)).collect() };
-    let rows: Vec<(&str, Vec<String>)> = vec![
+    let mut rows: Vec<(&str, Vec<String>)> = vec![
         ("pid", counts("pid")),
         (
             "sync / wait",
@@ -196,6 +196,43 @@ pub fn loop_table_json(procs: &[(&str, Value)]) -> String {
                 .collect(),
         ),
     ];
+    // The recording, where a process has one (`--mcap`, `--foxglove`): before `ended`.
+    let recorded = |f: &dyn Fn(&Value) -> Option<String>| -> Vec<String> {
+        procs
+            .iter()
+            .map(|(_, v)| f(&v["recording"]).unwrap_or_else(|| "-".into()))
+            .collect()
+    };
+    if procs
+        .iter()
+        .any(|(_, v)| v["recording"]["mcap"].is_object())
+    {
+        let cells = recorded(&|r| {
+            let m = r.get("mcap")?;
+            Some(format!(
+                "{} / {:.1}",
+                m["messages"],
+                m["bytes"].as_f64()? / 1e6
+            ))
+        });
+        rows.insert(rows.len() - 1, ("MCAP messages / MB", cells));
+    }
+    if procs
+        .iter()
+        .any(|(_, v)| v["recording"]["live"].is_object())
+    {
+        let cells = recorded(&|r| {
+            let l = r.get("live")?;
+            Some(format!(
+                "{} / {} / {}",
+                l["clients"], l["sent"], l["dropped"]
+            ))
+        });
+        rows.insert(
+            rows.len() - 1,
+            ("live view: clients / sent / dropped", cells),
+        );
+    }
     for (label, cells) in rows {
         let _ = write!(s, "  {label:<36}");
         for c in cells {

@@ -17,7 +17,7 @@ use serde_json::Value;
 
 use super::flight_args::FlightArgs;
 use super::plant::FailsafeArg;
-use super::process_args::{RunArgs, seconds};
+use super::process_args::{RecordArgs, RunArgs, seconds};
 use super::report::loop_table_json;
 use super::sim::summary_table_titled;
 use super::{Failure, input, runtime};
@@ -28,7 +28,8 @@ use super::{Failure, input, runtime};
 #[command(after_help = "Examples:\n  \
     hil run                                       # lqr, paper reference, free real time, 30 s\n  \
     hil run --sync lockstep --wait spin --cpus 0,1 --out run.csv\n  \
-    hil run --law fl --sync triggered --plot fl.png --json")]
+    hil run --law fl --sync triggered --plot fl.png --json\n  \
+    hil run --mcap flight.mcap --foxglove            # record it for Foxglove and PlotJuggler, and watch it live")]
 pub struct RunCmdArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -71,6 +72,11 @@ pub struct RunCmdArgs {
     /// Draw the paper's figures of this flight into a PNG.
     #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
+    /// The plant records (`--mcap`) and serves the live view (`--foxglove`): its State, the
+    /// reference, the command it applies with the controller's compute time, its loop figures
+    /// and events.
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 pub fn cpus(s: &str) -> Result<(usize, usize), String> {
@@ -118,11 +124,32 @@ fn common_args(a: &RunCmdArgs) -> Vec<String> {
     v
 }
 
+/// The plant opens the recording; a path it could not write or an address it could not listen
+/// on is refused here first, with exit code 2, before any process starts.
+fn refuse_unusable(r: &RecordArgs) -> Result<(), Failure> {
+    if let Some(p) = &r.mcap {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(p)
+            .with_context(|| format!("--mcap {}: cannot write it", p.display()))
+            .map_err(input)?;
+    }
+    if let Some(a) = r.foxglove {
+        std::net::TcpListener::bind(a)
+            .with_context(|| format!("--foxglove {a}: cannot listen there"))
+            .map_err(input)?;
+    }
+    Ok(())
+}
+
 pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     // Refuse bad options here, once, with exit code 2, before any process starts.
     let flight = args.flight.flight()?;
     flight.controller().map_err(input)?;
     let config = args.run.ipc().config().map_err(input)?;
+    refuse_unusable(&args.record)?;
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
 
     let temp_log = (args.plot.is_some() && args.out.is_none())
@@ -155,6 +182,11 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     }
     if let Some(t) = args.state_timeout {
         ctl_args.extend(["--state-timeout".into(), t.to_string()]);
+    }
+    plant_args.extend(args.record.to_args());
+    if args.record.mcap.is_some() && log.is_none() {
+        // The recording keeps every `--decimate`-th step, as the CSV would.
+        plant_args.extend(["--decimate".into(), args.decimate.to_string()]);
     }
 
     let duration = flight.timing.duration_s;

@@ -6,6 +6,8 @@ use anyhow::Context;
 use clap::Args;
 use hil::runlog;
 use hil::sim::{self, SimSummary};
+use hil_common::flight_channels::{Sample, StepFigures};
+use hil_common::mcap_log::McapLog;
 
 use super::flight_args::FlightArgs;
 use super::{Failure, input, runtime};
@@ -15,7 +17,8 @@ use super::{Failure, input, runtime};
 #[command(after_help = "Examples:\n  \
     hil sim --law fl --out fl.csv --plot fl.png\n  \
     hil sim --law dlqr --control-rate 250 --json\n  \
-    hil sim --law lqr --reference waypoints.csv --config heavy.toml")]
+    hil sim --law lqr --reference waypoints.csv --config heavy.toml\n  \
+    hil sim --law fl --mcap fl.mcap                # for Foxglove, PlotJuggler, any MCAP reader")]
 pub struct SimArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -31,14 +34,57 @@ pub struct SimArgs {
     /// Draw the paper's figures of this flight into a PNG.
     #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
+    /// Record the flight into this MCAP file (Foxglove, PlotJuggler, any MCAP reader): the
+    /// state, the reference and the rotor command of every `--decimate`-th step.
+    #[arg(long, value_parser = super::output_file, value_name = "FILE.mcap")]
+    pub mcap: Option<PathBuf>,
 }
 
 pub fn run(args: SimArgs) -> Result<(), Failure> {
     let flight = args.flight.flight()?;
-    let record = (args.out.is_some() || args.plot.is_some()).then_some(args.decimate);
+    // Opened before the flight: a path that cannot be written is refused up front.
+    let mcap = match &args.mcap {
+        Some(path) => {
+            let meta = super::process_args::recording_meta(
+                "sim",
+                super::flight_args::law_name(args.flight.law),
+                &flight,
+                "sim",
+            );
+            Some(
+                McapLog::create(path, &meta)
+                    .context("--mcap")
+                    .map_err(input)?,
+            )
+        }
+        None => None,
+    };
+    let record =
+        (args.out.is_some() || args.plot.is_some() || mcap.is_some()).then_some(args.decimate);
     let outcome = sim::run(&flight, record).map_err(input)?;
     if let Some(path) = &args.out {
         runlog::write_file(path, &outcome.rows).map_err(runtime)?;
+    }
+    if let Some(mut log) = mcap {
+        for (i, (row, ns)) in outcome.rows.iter().zip(&outcome.row_ns).enumerate() {
+            let sample = Sample {
+                row: *row,
+                step: i as u64 * args.decimate,
+                mono_ns: *ns,
+                flags: 0,
+                omega: row.w,
+                figures: StepFigures::default(),
+            };
+            log.write_sample(&sample, i as u32).map_err(runtime)?;
+        }
+        let mut end = std::collections::BTreeMap::new();
+        let ended = if outcome.summary.figures.diverged_at_s.is_some() {
+            "diverged"
+        } else {
+            "completed"
+        };
+        end.insert("ended".to_owned(), ended.to_owned());
+        log.finish(&end).map_err(runtime)?;
     }
     if let Some(path) = &args.plot {
         let s = &outcome.summary;
