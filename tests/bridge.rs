@@ -172,6 +172,38 @@ fn the_full_rig_flies_as_well_on_odometry_as_on_hil_state_quaternion() {
     assert!(diff < 1e-4, "rig and sim differ by {diff} m");
 }
 
+#[test]
+fn the_vehicle_records_its_flight_as_mcap_with_the_values_of_its_csv_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("rig.mcap");
+    let d = Domain::new();
+    let (v, _b, rows) = rig(
+        &d,
+        dir.path(),
+        &["--duration", "3"],
+        &["--mcap", mcap.to_str().unwrap()],
+    );
+    assert_eq!(v["ended"], "completed", "{v}");
+    assert!(
+        v["recording"]["mcap"]["messages"].as_u64().unwrap() > 0,
+        "{v}"
+    );
+    let m = mcap_check(&mcap, Some(&dir.path().join("rig.csv")), false);
+    assert_eq!(m["cut"], Value::Null);
+    assert_eq!(m["channels"]["/tf"]["schema"], "foxglove.FrameTransform");
+    assert_eq!(m["counts"]["/state"], rows.len() as u64, "{}", m["counts"]);
+    assert_eq!(m["one_message_per_step"], true);
+    assert_eq!(m["log_time_is_sim_time"], true);
+    assert_eq!(m["compared"], rows.len() as u64);
+    assert_eq!(m["mismatches"], serde_json::json!([]), "{m}");
+    // Lockstep: every step's round trip over the wire.
+    assert_eq!(
+        m["loop_fields_measured"]["latency_ns"],
+        rows.len() as u64 - 1
+    );
+    assert_eq!(m["metadata"]["hil"]["role"], "vehicle");
+}
+
 fn python_peer(script: &str, args: &[&str]) -> Child {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/peers")

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::{Domain, HIL, json_of, kill9, python_with};
+use common::{Domain, HIL, json_of, kill9, mcap_check};
 use serde_json::Value;
 
 const PER_STEP: [&str; 6] = [
@@ -22,19 +22,8 @@ const PER_STEP: [&str; 6] = [
     "/reference/pose",
 ];
 
-/// What `tests/peers/mcap_check.py` says of `mcap` (compared with `csv` if given).
 fn check(mcap: &Path, csv: Option<&Path>, stream: bool) -> Value {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/peers/mcap_check.py");
-    let mut c = python_with(&["mcap"]);
-    c.arg(script).arg(mcap);
-    if let Some(csv) = csv {
-        c.arg("--csv").arg(csv);
-    }
-    if stream {
-        c.arg("--stream");
-    }
-    let o = c.output().unwrap();
-    json_of(&o, "mcap_check.py")
+    mcap_check(mcap, csv, stream)
 }
 
 fn assert_channels(v: &Value) {

@@ -271,3 +271,20 @@ pub fn kernel_drops(port: u16) -> Option<u64> {
         (cols.get(1) == Some(&local.as_str())).then(|| cols.last().unwrap().parse().unwrap())
     })
 }
+
+/// What `tests/peers/mcap_check.py` (the Python `mcap` package, an independent reader) says of
+/// the recording `mcap`, compared with the CSV log `csv` if given; `stream`: read it as a
+/// stream from its start, as a file cut short by a kill has to be.
+pub fn mcap_check(mcap: &std::path::Path, csv: Option<&std::path::Path>, stream: bool) -> Value {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/peers/mcap_check.py");
+    let mut c = python_with(&["mcap"]);
+    c.arg(script).arg(mcap);
+    if let Some(csv) = csv {
+        c.arg("--csv").arg(csv);
+    }
+    if stream {
+        c.arg("--stream");
+    }
+    let o = c.output().unwrap();
+    json_of(&o, "mcap_check.py")
+}
