@@ -201,21 +201,39 @@ fn a_plant_killed_in_flight_leaves_an_mcap_that_a_streaming_reader_and_hil_plot_
         &["--sync", "free", "--duration", "20", "--mcap", &mcap_s],
     );
     let mut ctl = d.spawn("controller", &["--sync", "free", "--duration", "20"]);
-    // A second of flight at least, from the plant's own status events.
-    let flown = (0..400).any(|_| {
-        std::thread::sleep(Duration::from_millis(50));
-        events
-            .named("status")
-            .iter()
-            .any(|r| matches!(&r.kind, hil_common::events::EventKind::Status(s) if s.steps > 1500))
-    });
-    assert!(flown, "the plant did not fly: {}", events.dump());
+    // A thousand steps in closed chunks at least, as a reader sees the file while it is
+    // written (the writer thread may lag its loop on a loaded machine: waited for, not timed).
+    let states = |v: &Value| v["counts"]["/state"].as_u64().unwrap_or(0);
+    let mut before = 0;
+    for _ in 0..300 {
+        std::thread::sleep(Duration::from_millis(100));
+        if !mcap.exists() {
+            continue;
+        }
+        before = states(&check(&mcap, None, true));
+        if before >= 1000 {
+            break;
+        }
+    }
+    assert!(
+        before >= 1000,
+        "only {before} states readable in flight: {}",
+        events.dump()
+    );
     kill9(&mut plant);
     kill9(&mut ctl);
     let v = check(&mcap, None, true);
     assert_ne!(v["cut"], Value::Null, "a killed file has no footer: {v}");
-    let states = v["counts"]["/state"].as_u64().unwrap();
-    assert!(states >= 1000, "only {states} states recovered: {v}");
+    // Nothing a reader had is lost by the kill, and what is read is every step from the first.
+    let after = states(&v);
+    assert!(
+        after >= before,
+        "{after} states after the kill, {before} before: {v}"
+    );
+    assert_eq!(
+        v["state_steps_first_last"],
+        serde_json::json!([0, after - 1])
+    );
     assert_eq!(v["one_message_per_step"], true);
     assert_eq!(v["log_time_is_sim_time"], true);
     assert!(

@@ -234,6 +234,7 @@ pub fn spawn(
                 mcap,
                 live: thread_live,
                 tap,
+                pending: VecDeque::new(),
                 enc: Encoder::default(),
                 history: VecDeque::with_capacity(TIME_HISTORY),
                 written: Written::default(),
@@ -274,6 +275,8 @@ struct Writer {
     mcap: Option<McapLog>,
     live: Option<LiveServer>,
     tap: Option<Receiver<EventRecord>>,
+    /// Events taken from the tap, not yet written: newer than the rows seen so far.
+    pending: VecDeque<EventRecord>,
     enc: Encoder,
     history: VecDeque<(u64, f64)>,
     written: Written,
@@ -319,8 +322,17 @@ impl Writer {
             }
             while let Ok(q) = consumer.pop() {
                 unflushed |= self.sample(&q)?;
+                // A writer behind its loop may drain for seconds: its chunks still close on
+                // time, with the events so far, so that a kill loses at most CHUNK_EVERY of
+                // what it wrote.
+                if self.mcap.is_some() && last_chunk.elapsed() >= CHUNK_EVERY {
+                    self.drain_events(false)?;
+                    self.end_chunk()?;
+                    last_chunk = Instant::now();
+                }
             }
-            self.drain_events()?;
+            // Caught up with the loop: every event so far (at the newest row's time).
+            self.drain_events(true)?;
             if let Some((path, out)) = &mut self.csv
                 && unflushed
                 && due
@@ -335,9 +347,7 @@ impl Writer {
                 last_flush = Instant::now();
             }
             if last_chunk.elapsed() >= CHUNK_EVERY {
-                if let Some(m) = &mut self.mcap {
-                    m.end_chunk().map_err(mcap_err)?;
-                }
+                self.end_chunk()?;
                 last_chunk = Instant::now();
             }
             if stopping {
@@ -345,7 +355,7 @@ impl Writer {
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        self.drain_events()?;
+        self.drain_events(true)?;
         if let Some((path, out)) = &mut self.csv {
             out.flush().map_err(|source| RunLogError::Write {
                 path: path.clone(),
@@ -355,6 +365,14 @@ impl Writer {
         self.written.mcap = self.mcap.take();
         self.written.events = self.events;
         Ok(())
+    }
+
+    /// Closes the MCAP file's open chunk and puts it on disk, if there is a file.
+    fn end_chunk(&mut self) -> Result<(), RunLogError> {
+        match &mut self.mcap {
+            Some(m) => m.end_chunk().map_err(mcap_err),
+            None => Ok(()),
+        }
     }
 
     /// One row from the ring; true if the CSV got it.
@@ -403,11 +421,20 @@ impl Writer {
         }
     }
 
-    fn drain_events(&mut self) -> Result<(), RunLogError> {
+    /// Writes the events taken so far: all of them, or (`everything` false: a writer behind its
+    /// loop) those no newer than the newest row, which are the ones whose simulated time it
+    /// knows.
+    fn drain_events(&mut self, everything: bool) -> Result<(), RunLogError> {
         let Some(rx) = &self.tap else { return Ok(()) };
-        let records: Vec<EventRecord> = rx.try_iter().collect();
-        for rec in records {
-            self.event(&rec)?;
+        self.pending.extend(rx.try_iter());
+        let newest = self.history.back().map(|(mono, _)| *mono);
+        while let Some(rec) = self.pending.front() {
+            if !everything && newest.is_none_or(|m| rec.t_ns > m) {
+                break;
+            }
+            if let Some(rec) = self.pending.pop_front() {
+                self.event(&rec)?;
+            }
         }
         Ok(())
     }

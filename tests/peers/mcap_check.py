@@ -45,7 +45,8 @@ def read_all(path, stream):
                         messages.append(rec)
                     elif isinstance(rec, Metadata):
                         metadata[rec.name] = dict(rec.metadata)
-            except McapError as e:
+            except (McapError, EOFError, ValueError) as e:
+                # Where a file cut short by a kill (or still being written) stops.
                 cut = f"{type(e).__name__}: {e}"
         else:
             reader = make_reader(f)
@@ -93,6 +94,7 @@ def main():
     )
     steps = [d["step"] for d in decoded.get("/state", [])]
     out["state_steps_distinct"] = len(set(steps)) == len(steps)
+    out["state_steps_first_last"] = [min(steps), max(steps)] if steps else None
     out["log_time_is_sim_time"] = all(
         m.log_time == round(d["t"] * 1e9)
         for m, d in zip(by_topic.get("/state", []), decoded.get("/state", []))
