@@ -15,7 +15,7 @@ use hil_common::sync::SyncMode;
 use hil_plant::node::LogOptions;
 
 use super::flight_args::FlightArgs;
-use super::process_args::{DomainArgs, EventsArgs, LoopArgs, RtArgs};
+use super::process_args::{DomainArgs, EventsArgs, LoopArgs, RecordArgs, RtArgs, recording_meta};
 use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -164,7 +164,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
 /// controller ↔ bridge ↔ UDP or serial ↔ vehicle is a whole rig on one machine.
 #[derive(Debug, Args)]
 #[command(after_help = "Example (three shells):\n  \
-    hil vehicle --link udp-listen://127.0.0.1:14560 --sync lockstep --out rig.csv\n  \
+    hil vehicle --link udp-listen://127.0.0.1:14560 --sync lockstep --out rig.csv --mcap rig.mcap\n  \
     hil bridge --link udp://127.0.0.1:14560 --sync lockstep\n  \
     hil controller --sync lockstep")]
 pub struct VehicleArgs {
@@ -179,6 +179,8 @@ pub struct VehicleArgs {
     pub rt: RtArgs,
     #[command(flatten)]
     pub events: EventsArgs,
+    #[command(flatten)]
+    pub record: RecordArgs,
     /// MAVLink: send ODOMETRY (LOCAL_NED / BODY_FRD) instead of HIL_STATE_QUATERNION.
     #[arg(long)]
     pub odometry: bool,
@@ -195,6 +197,14 @@ pub struct VehicleArgs {
 /// Runs the vehicle; how its run ended.
 pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
     let flight = args.flight.flight()?;
+    let meta = recording_meta(
+        "vehicle",
+        &flight.law.to_string(),
+        &flight.reference,
+        &flight.timing,
+        args.pace.sync_name(),
+    );
+    let recording = args.record.open("vehicle", args.decimate, &meta)?;
     let opts = VehicleOptions {
         link: args.wire.link.clone(),
         bind: args.wire.bind,
@@ -224,6 +234,7 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
             args.pace.wait.into(),
             args.pace.sync != super::process_args::SyncArg::Lockstep,
         ),
+        recording,
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {

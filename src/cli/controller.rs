@@ -12,7 +12,7 @@ use hil_controller::Controller;
 use hil_controller::node::{self, ControllerNodeOptions, default_state_timeout};
 
 use super::flight_args::{CourseArgs, LawArg};
-use super::process_args::{EventsArgs, RtArgs, RunArgs, seconds};
+use super::process_args::{EventsArgs, RecordArgs, RtArgs, RunArgs, recording_meta, seconds};
 use super::report::{controller_json, loop_table};
 use super::{Failure, input, runtime};
 use crate::sim::Course;
@@ -24,7 +24,8 @@ use crate::sim::Course;
     hil plant --sync lockstep --out run.csv      # shell 1\n  \
     hil controller --sync lockstep               # shell 2\n  \
     hil controller --law fl --sync triggered --wait spin --cpu 1 --json\n  \
-    hil controller --sync lockstep --out seen.csv   # what the controller saw and sent")]
+    hil controller --sync lockstep --out seen.csv   # what the controller saw and sent\n  \
+    hil controller --mcap seen.mcap --foxglove 127.0.0.1:8766")]
 pub struct ControllerArgs {
     /// Control law.
     #[arg(long, value_enum, default_value = "lqr")]
@@ -45,6 +46,8 @@ pub struct ControllerProcessArgs {
     pub rt: RtArgs,
     #[command(flatten)]
     pub events: EventsArgs,
+    #[command(flatten)]
+    pub record: RecordArgs,
     /// No fresh State for this long (s): the plant is lost (counted, an event); a State older
     /// than this is stale (counted, not answered). A State that only misses a tick is late and
     /// counted. Default: 0.1 (or 3 control periods, if longer).
@@ -63,14 +66,22 @@ pub struct ControllerProcessArgs {
 }
 
 impl ControllerProcessArgs {
-    /// The node's options for the course `course`.
-    pub fn options(&self, course: &Course) -> ControllerNodeOptions {
+    /// The node's options for the course `course` flown by the controller named `law`; the
+    /// recording is opened here, so a path that cannot be written is refused before the flight.
+    pub fn options(&self, course: &Course, law: &str) -> Result<ControllerNodeOptions, Failure> {
+        let meta = recording_meta(
+            "controller",
+            law,
+            &course.reference,
+            &course.timing,
+            self.run.pace.sync_name(),
+        );
         let wait = self.run.pace.wait.into();
         let state_timeout = match self.state_timeout {
             Some(s) => Duration::from_secs_f64(s),
             None => default_state_timeout(&course.timing),
         };
-        ControllerNodeOptions {
+        Ok(ControllerNodeOptions {
             topics: self.run.topics(),
             ipc: self.run.ipc(),
             transport: self.run.transport(),
@@ -88,12 +99,13 @@ impl ControllerProcessArgs {
                 path,
                 decimate: self.decimate,
             }),
-        }
+            recording: self.record.open("controller", self.decimate, &meta)?,
+        })
     }
 
     /// Runs `ctl` as the controller process; how its run ended.
     pub fn run<C: Controller>(&self, course: &Course, ctl: &mut C) -> Result<String, Failure> {
-        let opts = self.options(course);
+        let opts = self.options(course, ctl.name())?;
         opts.ipc.config().map_err(input)?;
         let shutdown = Shutdown::on_signals().map_err(runtime)?;
         let report = node::run(ctl, &opts, &shutdown).map_err(super::node_failure)?;
