@@ -65,6 +65,10 @@ impl Model {
         self.m
     }
 
+    pub fn gravity(&self) -> f64 {
+        self.g
+    }
+
     /// χ̇ = f(χ, U) for the inputs `u`, the rotor speed sum `omega_gyro` of the gyroscopic term
     /// and the external world-frame force `f_ext`.
     #[inline]

@@ -156,6 +156,35 @@ impl Plant {
         self.ground && self.state[state::Z] <= 0.0
     }
 
+    /// The specific force (m/s²) in the body frame (x toward rotor 1, y toward rotor 4, z up):
+    /// what an accelerometer at the centre of mass measures, the acceleration less gravity,
+    /// `Rᵀ·(a + g·e_z)`. Standing on the ground the floor holds the body up, so it reads
+    /// `+g` along body z (the ground's reaction), as a real accelerometer at rest does; in
+    /// free fall it reads 0; hovering, the thrust over the mass.
+    pub fn specific_force(&self) -> [f64; 3] {
+        use state::*;
+        let x = &self.state;
+        let f = self.disturbance.force_at(self.time());
+        let dx = self
+            .model
+            .derivative(x, &self.inputs, gyro_speed(&self.omega), &f);
+        // On the floor the contact holds the body still (the step puts it back at rest), unless
+        // the thrust lifts it off.
+        let a = if self.on_ground() && dx[VZ] <= 0.0 {
+            [0.0; 3]
+        } else {
+            [dx[VX], dx[VY], dx[VZ]]
+        };
+        let w = [a[0], a[1], a[2] + self.model.gravity()];
+        // Rᵀ·w with R = Rz(ψ)·Ry(θ)·Rx(φ): undo the yaw, then the pitch, then the roll.
+        let (sphi, cphi) = x[PHI].sin_cos();
+        let (sth, cth) = x[THETA].sin_cos();
+        let (spsi, cpsi) = x[PSI].sin_cos();
+        let (x1, y1, z1) = (cpsi * w[0] + spsi * w[1], -spsi * w[0] + cpsi * w[1], w[2]);
+        let (x2, y2, z2) = (cth * x1 - sth * z1, y1, sth * x1 + cth * z1);
+        [x2, cphi * y2 + sphi * z2, -sphi * y2 + cphi * z2]
+    }
+
     /// Simulated time of the current state, `steps · dt`.
     #[inline]
     pub fn time(&self) -> f64 {
@@ -391,6 +420,73 @@ mod tests {
             p.step();
         }
         assert!(p.state()[VZ] < 0.0);
+    }
+
+    #[test]
+    fn the_accelerometer_reads_one_g_up_standing_on_the_ground_and_hovering() {
+        let params = Params::default();
+        let ground = PlantOptions {
+            ground: true,
+            ..PlantOptions::default()
+        };
+        let mut p = Plant::new(params, ground).unwrap();
+        for _ in 0..10 {
+            p.step();
+        }
+        assert!(p.on_ground());
+        let f = p.specific_force();
+        assert!(f[0].abs() < 1e-12 && f[1].abs() < 1e-12, "{f:?}");
+        assert!((f[2] - params.g).abs() < 1e-12, "{f:?}");
+        let hover = hovering_plant(params, PlantOptions::default());
+        assert!((hover.specific_force()[2] - params.g).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_accelerometer_reads_nothing_in_free_fall_and_the_thrust_when_climbing() {
+        let params = Params::default();
+        let mut p = Plant::new(params, PlantOptions::default()).unwrap();
+        p.step();
+        assert!(p.specific_force().iter().all(|c| c.abs() < 1e-12));
+        let mut up = Plant::new(
+            params,
+            PlantOptions {
+                ground: true,
+                ..PlantOptions::default()
+            },
+        )
+        .unwrap();
+        up.set_rotor_command([params.omega_max; 4]).unwrap();
+        // Twice the weight: it lifts off the floor, reading 2 g.
+        assert!((up.specific_force()[2] - 2.0 * params.g).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_world_force_on_a_rolled_body_reads_in_body_axes() {
+        // Rolled by φ, body y points along (0, cos φ, sin φ) in the world: a world force
+        // along +y reads F/m·cos φ on body y and −F/m·sin φ on body z, plus the thrust.
+        let params = Params::default();
+        let phi: f64 = 0.3;
+        let mut initial = [0.0; 12];
+        initial[state::PHI] = phi;
+        initial[state::PSI] = 0.0;
+        let p = Plant::new(
+            params,
+            PlantOptions {
+                initial,
+                disturbance: Disturbance {
+                    force: [0.0, 0.5, 0.0],
+                    force_t0: 0.0,
+                    ..Default::default()
+                },
+                ..PlantOptions::default()
+            },
+        )
+        .unwrap();
+        let f = p.specific_force();
+        let a = 0.5 / params.m;
+        assert!(f[0].abs() < 1e-12, "{f:?}");
+        assert!((f[1] - a * phi.cos()).abs() < 1e-12, "{f:?}");
+        assert!((f[2] + a * phi.sin()).abs() < 1e-12, "{f:?}");
     }
 
     #[test]
