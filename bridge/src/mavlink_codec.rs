@@ -1697,7 +1697,7 @@ mod dbg {
             ..VehicleConfig::default()
         });
         let mut fc = MavlinkBridge::new(BridgeConfig::default());
-        let mut st = |k: f64| {
+        let st = |k: f64| {
             let mut s = [0.0f64; 12];
             s[0] = 1.0 + k;
             s[1] = -2.0 * k;
