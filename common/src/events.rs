@@ -83,6 +83,11 @@ pub enum LoopEvent {
     Armed {
         sim_time: f64,
     },
+    /// The flight controller stopped every motor after it had armed (the vehicle behind
+    /// Betaflight): the body falls.
+    Disarmed {
+        sim_time: f64,
+    },
     /// No fresh command for `silent_ns`: the plant applies its failsafe (the bridge: motors off).
     FailsafeEntered {
         sim_time: f64,
@@ -135,6 +140,9 @@ pub enum EventKind {
     Armed {
         sim_time: f64,
     },
+    Disarmed {
+        sim_time: f64,
+    },
     FailsafeEntered {
         sim_time: f64,
         silent_ns: u64,
@@ -184,6 +192,7 @@ impl EventKind {
         match self {
             EventKind::PeerFound { .. } => "peer_found",
             EventKind::Armed { .. } => "armed",
+            EventKind::Disarmed { .. } => "disarmed",
             EventKind::FailsafeEntered { .. } => "failsafe_entered",
             EventKind::FailsafeLeft { .. } => "failsafe_left",
             EventKind::PeerLost { .. } => "peer_lost",
@@ -203,6 +212,7 @@ impl From<LoopEvent> for EventKind {
         match e {
             LoopEvent::PeerFound { peer } => EventKind::PeerFound { peer: peer.into() },
             LoopEvent::Armed { sim_time } => EventKind::Armed { sim_time },
+            LoopEvent::Disarmed { sim_time } => EventKind::Disarmed { sim_time },
             LoopEvent::FailsafeEntered {
                 sim_time,
                 silent_ns,
@@ -472,6 +482,9 @@ fn log(role: &str, t_ns: u64, e: &EventKind, limit: &mut RateLimit) {
         EventKind::Armed { sim_time } => {
             tracing::info!("{role}: armed by the first command at t = {sim_time:.3} s{more}")
         }
+        EventKind::Disarmed { sim_time } => {
+            tracing::info!("{role}: disarmed at t = {sim_time:.3} s: every motor stopped{more}")
+        }
         EventKind::FailsafeEntered {
             sim_time,
             silent_ns,
@@ -535,6 +548,7 @@ mod tests {
         let events = [
             LoopEvent::PeerFound { peer: "plant" },
             LoopEvent::Armed { sim_time: 0.0 },
+            LoopEvent::Disarmed { sim_time: 0.5 },
             LoopEvent::FailsafeEntered {
                 sim_time: 1.0,
                 silent_ns: 2,

@@ -79,31 +79,41 @@ fn process(
             Ok(())
         }
         Err(f) => {
-            hil_common::events::record_end("error", Some(f.message()));
+            hil_common::events::record_end(f.how(), Some(f.message()));
             Err(f)
         }
     }
 }
 
-/// A failed command: bad input (exit 2, like a usage error) or a failure while running (exit 1).
+/// A failed command: bad input (exit 2, like a usage error) or a failure while running (exit 1),
+/// or a run that ended early for a reason of its own (exit 1, its `ended` record says `how`).
 #[derive(Debug)]
 pub enum Failure {
     Input(anyhow::Error),
     Runtime(anyhow::Error),
+    Ended { how: String, error: anyhow::Error },
 }
 
 impl Failure {
     /// The message `report` prints, without `error: `.
     pub fn message(&self) -> String {
         match self {
-            Failure::Input(e) | Failure::Runtime(e) => chain(e),
+            Failure::Input(e) | Failure::Runtime(e) | Failure::Ended { error: e, .. } => chain(e),
+        }
+    }
+
+    /// How the run ended, for its `ended` record.
+    pub fn how(&self) -> &str {
+        match self {
+            Failure::Ended { how, .. } => how,
+            _ => "error",
         }
     }
 
     pub fn report(self) -> ExitCode {
         let (err, code) = match self {
             Failure::Input(e) => (e, 2),
-            Failure::Runtime(e) => (e, 1),
+            Failure::Runtime(e) | Failure::Ended { error: e, .. } => (e, 1),
         };
         eprintln!("error: {}", chain(&err));
         ExitCode::from(code)
