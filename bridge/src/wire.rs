@@ -52,6 +52,11 @@ pub trait Wire: Send {
     fn foreign(&self) -> u64;
     /// A human-readable endpoint description for logs (`udp 127.0.0.1:40123 -> 127.0.0.1:14560`).
     fn describe(&self) -> String;
+    /// When the kernel received the datagram the last `recv` returned (CLOCK_REALTIME, ns), on
+    /// links that ask the kernel for it ([`open_to_host`]); `None` elsewhere.
+    fn arrival_realtime_ns(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// Why a link could not be opened or used. Every message names the link.
@@ -135,6 +140,29 @@ pub fn open(url: &str, bind: Option<SocketAddr>) -> Result<Box<dyn Wire>, WireEr
         "serial" => Ok(Box::new(Serial::open(url, rest)?)),
         _ => Err(bad(format!("unknown scheme `{scheme}`; {SCHEMES}"))),
     }
+}
+
+/// The peer address of a `udp://HOST:PORT` URL (any other scheme is refused), for links that
+/// are not one socket to one peer (Betaflight's SITL: [`open_to_host`]).
+pub fn udp_peer(url: &str) -> Result<SocketAddr, WireError> {
+    let Some(rest) = url
+        .split_once("://")
+        .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("udp"))
+        .map(|(_, rest)| rest)
+    else {
+        return Err(WireError::Url {
+            url: url.to_owned(),
+            reason: "expected udp://HOST:PORT".to_owned(),
+        });
+    };
+    let peer = resolve(url, rest, None)?;
+    if peer.port() == 0 {
+        return Err(WireError::Url {
+            url: url.to_owned(),
+            reason: "port 0 is not a peer's port".to_owned(),
+        });
+    }
+    Ok(peer)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -330,7 +358,20 @@ fn recv_from_peer(
     buf: &mut [u8],
     timeout: Duration,
     foreign: &mut u64,
+    accept: impl FnMut(SocketAddr) -> bool,
+) -> Result<Option<usize>, WireError> {
+    recv_from_peer_with(sock, endpoint, buf, timeout, foreign, accept, recv_datagram)
+}
+
+/// [`recv_from_peer`] with the receiving call given (one that also reads a time stamp).
+fn recv_from_peer_with(
+    sock: &UdpSocket,
+    endpoint: &Arc<str>,
+    buf: &mut [u8],
+    timeout: Duration,
+    foreign: &mut u64,
     mut accept: impl FnMut(SocketAddr) -> bool,
+    mut recv: impl FnMut(&UdpSocket, &mut [u8]) -> io::Result<(usize, Option<SocketAddr>)>,
 ) -> Result<Option<usize>, WireError> {
     let io_err = |what, source| WireError::Io {
         endpoint: endpoint.to_string(),
@@ -344,7 +385,7 @@ fn recv_from_peer(
         if ready == 0 {
             return Ok(None);
         }
-        match recv_datagram(sock, buf) {
+        match recv(sock, buf) {
             Ok((len, from)) => {
                 if !from.is_some_and(&mut accept) {
                     *foreign += 1;
@@ -592,6 +633,172 @@ impl Wire for UdpListen {
             Some(peer) => format!("udp-listen {} <- {peer}", self.local),
             None => format!("udp-listen {} (no peer yet)", self.local),
         }
+    }
+}
+
+/// A UDP socket bound at `bind` that sends to `to` and takes datagrams from `to`'s host, from
+/// any port: a peer that listens on one port and answers from another one of its own, as
+/// Betaflight's SITL does (it takes states on 9003 and sends its motors from an unbound
+/// socket). Datagrams from any other host are refused and counted.
+pub fn open_to_host(bind: SocketAddr, to: SocketAddr) -> Result<Box<dyn Wire>, WireError> {
+    if to.port() == 0 {
+        return Err(WireError::Url {
+            url: to.to_string(),
+            reason: "port 0 is not a peer's port".to_owned(),
+        });
+    }
+    let endpoint = format!("udp {bind} -> {to}");
+    let io_err = |what, source| WireError::Io {
+        endpoint: endpoint.clone(),
+        what,
+        source,
+    };
+    let sock = UdpSocket::bind(bind).map_err(|e| io_err("cannot bind", e))?;
+    sock.set_nonblocking(true)
+        .map_err(|e| io_err("cannot make the socket non-blocking", e))?;
+    let one: libc::c_int = 1;
+    // SAFETY: setsockopt on our socket with a c_int option value of its size.
+    let ok = unsafe {
+        libc::setsockopt(
+            sock.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_TIMESTAMPNS,
+            (&raw const one).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    } == 0;
+    if !ok {
+        return Err(io_err(
+            "cannot ask for receive time stamps",
+            io::Error::last_os_error(),
+        ));
+    }
+    let local = sock
+        .local_addr()
+        .map_err(|e| io_err("cannot read the bound address", e))?;
+    Ok(Box::new(UdpToHost {
+        sock,
+        local,
+        to,
+        name: format!("udp {local} -> {to}").into(),
+        foreign: 0,
+        arrival: None,
+    }))
+}
+
+struct UdpToHost {
+    sock: UdpSocket,
+    local: SocketAddr,
+    to: SocketAddr,
+    name: Arc<str>,
+    foreign: u64,
+    arrival: Option<u64>,
+}
+
+/// [`recv_datagram`] by recvmsg(2), with the kernel's receive time stamp (SO_TIMESTAMPNS,
+/// CLOCK_REALTIME) put in `arrival`.
+fn recv_datagram_stamped(
+    sock: &UdpSocket,
+    buf: &mut [u8],
+    arrival: &mut Option<u64>,
+) -> io::Result<(usize, Option<SocketAddr>)> {
+    // SAFETY: plain old data; all-zero is a valid value of each.
+    let mut from: libc::sockaddr_storage = unsafe { std::mem::zeroed() };
+    // u64s: aligned for the cmsghdr the kernel writes there.
+    let mut control = [0u64; 8];
+    let mut iov = libc::iovec {
+        iov_base: buf.as_mut_ptr().cast(),
+        iov_len: buf.len(),
+    };
+    // SAFETY: as above.
+    let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+    msg.msg_name = (&raw mut from).cast();
+    msg.msg_namelen = std::mem::size_of::<libc::sockaddr_storage>() as libc::socklen_t;
+    msg.msg_iov = &raw mut iov;
+    msg.msg_iovlen = 1;
+    msg.msg_control = control.as_mut_ptr().cast();
+    msg.msg_controllen = std::mem::size_of_val(&control) as _;
+    // SAFETY: every pointer in `msg` is valid for the length given with it, for this call.
+    let n = unsafe { libc::recvmsg(sock.as_raw_fd(), &raw mut msg, libc::MSG_TRUNC) };
+    if n < 0 {
+        return Err(io::Error::last_os_error());
+    }
+    *arrival = None;
+    // SAFETY: the CMSG_* macros walk the control buffer the kernel filled, within
+    // `msg_controllen`; a SCM_TIMESTAMPNS message carries one timespec.
+    unsafe {
+        let mut c = libc::CMSG_FIRSTHDR(&raw const msg);
+        while !c.is_null() {
+            if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
+                let ts = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast::<libc::timespec>());
+                *arrival = Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64);
+            }
+            c = libc::CMSG_NXTHDR(&raw const msg, c);
+        }
+    }
+    Ok((n as usize, sockaddr_to_std(&from)))
+}
+
+/// CLOCK_REALTIME now (ns), the clock of the kernel's receive time stamps.
+pub fn realtime_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &raw mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+impl Wire for UdpToHost {
+    fn send(&mut self, bytes: &[u8]) -> Result<(), WireError> {
+        match self.sock.send_to(bytes, self.to) {
+            Err(e) if !send_is_lost_datagram(&e) => Err(WireError::Io {
+                endpoint: self.describe(),
+                what: "cannot send",
+                source: e,
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<Option<usize>, WireError> {
+        let host = self.to.ip();
+        let arrival = &mut self.arrival;
+        recv_from_peer_with(
+            &self.sock,
+            &self.name,
+            buf,
+            timeout,
+            &mut self.foreign,
+            |from| from.ip() == host,
+            |sock, buf| recv_datagram_stamped(sock, buf, arrival),
+        )
+    }
+
+    fn arrival_realtime_ns(&self) -> Option<u64> {
+        self.arrival
+    }
+
+    fn kind(&self) -> &'static str {
+        "udp"
+    }
+
+    fn is_stream(&self) -> bool {
+        false
+    }
+
+    fn foreign(&self) -> u64 {
+        self.foreign
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "udp {} -> {} (answers from any port of {})",
+            self.local,
+            self.to,
+            self.to.ip()
+        )
     }
 }
 
