@@ -744,6 +744,8 @@ enum Kind {
     InputFile,
     /// `paper`, `paper-step` or a waypoint file.
     Reference,
+    /// `hover:ALT` or a stick script.
+    Pilot,
     /// A file we write: its folder must exist, and it must not be a folder.
     OutputFile,
     /// A folder we write into (created if missing): it must not be a file.
@@ -790,6 +792,7 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--link", "URL") => Link,
         ("--config", "FILE.toml") => InputFile,
         ("--reference", "paper|paper-step|FILE.csv") => Reference,
+        ("--pilot", "FILE.csv|hover:ALT") => Pilot,
         ("--events", "FILE.jsonl") => OutputFile,
         ("--out", "FILE.csv" | "FILE.png") | ("--plot", "FILE.png") | ("--json", "FILE") => {
             OutputFile
@@ -984,6 +987,22 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
             vec![
                 p("option: no such path", fx.missing("ref.csv")),
                 p("option: a folder for a file", fx.folder()),
+            ],
+        ]
+        .concat(),
+        Kind::Pilot => [
+            v(
+                "option: out of range",
+                &[
+                    "hover:", "hover:x", "hover:0", "hover:-1", "hover:nan", "hover:inf",
+                    "hover:1e9", "hover:100.5",
+                ],
+            ),
+            vec![
+                p("option: no such path", fx.missing("sticks.csv")),
+                p("option: a folder for a file", fx.folder()),
+                p("option: wrong type", fx.file()),
+                ("option: wrong type", String::new(), None),
             ],
         ]
         .concat(),

@@ -6,8 +6,10 @@
 //!   vehicle side; [`codec`] puts them behind one face.
 //! * [`wire`]: the links: UDP to a peer, UDP listening for one, a serial port.
 //! * [`node`]: the bridge process; [`vehicle`]: our plant behind a wire.
+//! * [`betaflight`]: our plant as Betaflight SITL's simulator, with a pilot on its sticks.
 
 pub mod ardupilot_json;
+pub mod betaflight;
 pub mod codec;
 pub mod frames;
 pub mod mavlink_codec;

@@ -26,6 +26,7 @@ use hil_plant::{Disturbance, Params, state};
 use serde::Serialize;
 use thiserror::Error;
 
+use crate::betaflight::fly::{self, BetaflightError, BetaflightFigures, BetaflightOptions};
 use crate::codec::{Protocol, Received, VehicleCodec};
 use crate::frames::Origin;
 use crate::observation::DropCounts;
@@ -53,6 +54,8 @@ pub struct VehicleOptions {
     pub peer_timeout: Duration,
     /// Put the round-trip histogram whole into the report (for `hil bench`).
     pub export_histograms: bool,
+    /// Betaflight's SITL is the peer (`--protocol betaflight`): `protocol` is not used.
+    pub betaflight: Option<BetaflightOptions>,
 }
 
 #[derive(Debug, Error)]
@@ -65,6 +68,8 @@ pub enum VehicleError {
     Log(#[from] RunLogError),
     #[error(transparent)]
     Pacer(#[from] PacerError),
+    #[error(transparent)]
+    Betaflight(#[from] BetaflightError),
     #[error("no command from the bridge over {link} for {waited_ms} ms (at t = {sim_time:.3} s)")]
     NoCommand {
         link: String,
@@ -97,6 +102,9 @@ pub struct VehicleReport {
     /// Every histogram whole (base64 V2), when asked for (`--histograms`): for `hil bench`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub histograms: Option<std::collections::BTreeMap<String, String>>,
+    /// `--protocol betaflight`: the flight's figures.
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub betaflight: Option<BetaflightFigures>,
 }
 
 struct Vehicle<'a> {
@@ -125,6 +133,9 @@ struct Vehicle<'a> {
 const RESEND_NS: u64 = 20_000_000;
 
 pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, VehicleError> {
+    if let Some(bf) = &opts.betaflight {
+        return fly::run(opts, bf, shutdown);
+    }
     let wire = wire::open(&opts.link, opts.bind)?;
     tracing::info!("vehicle: {} over {}", opts.protocol.name(), wire.describe());
     let start = opts.reference.start();
@@ -175,7 +186,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
     let ended = ended?;
     let wall = (monotonic_ns() - started) as f64 / 1e9;
     drop(v.rows.take());
-    let log_rows = writer.map(|w| w.finish()).transpose()?;
+    let log_rows = writer.map(|w| w.finish_with_end(ended, 0)).transpose()?;
     let steps = v.plant.steps();
     Ok(VehicleReport {
         summary: FlightSummary {
@@ -208,6 +219,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         histograms: opts
             .export_histograms
             .then(|| histogram_map(&[("round_trip_ns", &v.round_trip)])),
+        betaflight: None,
     })
 }
 
@@ -216,13 +228,11 @@ impl Vehicle<'_> {
         (self.plant.time() * 1e6).round() as u64
     }
 
-    /// The specific force in body FRD, for ArduPilot's IMU: the thrust only (no drag model).
+    /// The specific force in body FRD, for ArduPilot's IMU (standing on the ground: −g along
+    /// D, the floor's reaction).
     fn accel_body_frd(&self) -> [f64; 3] {
-        [
-            0.0,
-            0.0,
-            -self.plant.inputs()[0] / self.plant.model().mass(),
-        ]
+        let [x, y, z] = self.plant.specific_force();
+        [x, -y, -z]
     }
 
     /// One read of the wire; an oversized datagram is dropped whole and counted.

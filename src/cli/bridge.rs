@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
+use hil_bridge::betaflight::fly::{BetaflightFigures, BetaflightOptions};
+use hil_bridge::betaflight::pilot::PilotSpec;
 use hil_bridge::codec::Protocol;
 use hil_bridge::frames::Origin;
 use hil_bridge::node::{self, BridgeOptions};
@@ -24,12 +26,17 @@ pub enum ProtocolArg {
     Mavlink,
     /// ArduPilot's SITL JSON interface: servo packets out, JSON states in.
     ArdupilotJson,
+    /// (hil vehicle only) Betaflight's SITL flies our plant: states to its UDP 9003, RC to
+    /// 9004, motors back on 9002, MSP on TCP 5761; needs --pilot.
+    Betaflight,
 }
 
-impl From<ProtocolArg> for Protocol {
-    fn from(p: ProtocolArg) -> Self {
-        match p {
-            ProtocolArg::Mavlink => Protocol::Mavlink,
+impl ProtocolArg {
+    /// The codec of a MAVLink or ArduPilot wire (Betaflight's is not one codec, see
+    /// `hil_bridge::betaflight`).
+    fn codec(self) -> Protocol {
+        match self {
+            ProtocolArg::Mavlink | ProtocolArg::Betaflight => Protocol::Mavlink,
             ProtocolArg::ArdupilotJson => Protocol::ArdupilotJson,
         }
     }
@@ -114,6 +121,12 @@ pub struct BridgeArgs {
 
 /// Runs the bridge; how its run ended.
 pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
+    if args.wire.protocol == ProtocolArg::Betaflight {
+        return Err(input(anyhow::anyhow!(
+            "--protocol betaflight: Betaflight is a flight controller, the bridge's own part; \
+             fly it with `hil vehicle --protocol betaflight` (scripts/betaflight-sitl.sh fly)"
+        )));
+    }
     let flight = args.flight.flight()?;
     args.domain.ipc().config().map_err(input)?;
     let sync: SyncMode = args.pace.sync.into();
@@ -127,7 +140,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
         ipc: args.domain.ipc(),
         link: args.wire.link.clone(),
         bind: args.wire.bind,
-        protocol: args.wire.protocol.into(),
+        protocol: args.wire.protocol.codec(),
         sync,
         wait: args.pace.wait.into(),
         control_rate_hz: control_rate,
@@ -160,7 +173,9 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
 #[command(after_help = "Example (three shells):\n  \
     hil vehicle --link udp-listen://127.0.0.1:14560 --sync lockstep --out rig.csv\n  \
     hil bridge --link udp://127.0.0.1:14560 --sync lockstep\n  \
-    hil controller --sync lockstep")]
+    hil controller --sync lockstep\n\
+    Betaflight's SITL as the flight controller (scripts/betaflight-sitl.sh fly starts it):\n  \
+    hil vehicle --protocol betaflight --link udp://127.0.0.1:9003 --pilot hover:1 --out bf.csv")]
 pub struct VehicleArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -174,6 +189,15 @@ pub struct VehicleArgs {
     /// MAVLink: send ODOMETRY (LOCAL_NED / BODY_FRD) instead of HIL_STATE_QUATERNION.
     #[arg(long)]
     pub odometry: bool,
+    /// Betaflight: who moves the sticks: a stick script (columns t,roll,pitch,throttle,yaw,
+    /// aux1,aux2; s, then µs) or `hover:ALT` (arm, take off, hold ALT metres and the start
+    /// point). Betaflight is the controller: no --law, --reference or --control-rate.
+    #[arg(long, value_name = "FILE.csv|hover:ALT", value_parser = pilot, conflicts_with_all = ["law", "reference", "control_rate", "odometry"])]
+    pub pilot: Option<PilotSpec>,
+    /// Betaflight: no motor packet for this long is a lost controller (motors stopped, the
+    /// body falls). Default: 100ms.
+    #[arg(long, value_name = "DURATION", value_parser = duration, allow_hyphen_values = true)]
+    pub cmd_timeout: Option<Duration>,
     /// Write the run log (the CSV of `hil sim`) here.
     #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
@@ -184,13 +208,63 @@ pub struct VehicleArgs {
     pub json: bool,
 }
 
+fn pilot(s: &str) -> Result<PilotSpec, String> {
+    s.parse::<PilotSpec>().map_err(|e| e.to_string())
+}
+
+/// The plant rates Betaflight can take: it adapts its clock only to states less than 20 ms
+/// apart (sitl.c), and a faster one than its 8 kHz gyro loop buys nothing.
+const BETAFLIGHT_RATES_HZ: std::ops::RangeInclusive<f64> = 100.0..=8000.0;
+
+/// `--protocol betaflight` and the options that go with it only: what is wrong, or Betaflight's
+/// options.
+fn betaflight_options(args: &VehicleArgs) -> Result<Option<BetaflightOptions>, Failure> {
+    let refuse = |m: String| Err(input(anyhow::anyhow!(m)));
+    if args.wire.protocol != ProtocolArg::Betaflight {
+        if args.pilot.is_some() {
+            return refuse("--pilot: only Betaflight has sticks (--protocol betaflight)".into());
+        }
+        if args.cmd_timeout.is_some() {
+            return refuse("--cmd-timeout: only for --protocol betaflight".into());
+        }
+        return Ok(None);
+    }
+    let Some(pilot) = args.pilot.clone() else {
+        return refuse(
+            "--protocol betaflight needs --pilot FILE.csv or --pilot hover:ALT: Betaflight \
+             flies angles and rates, someone must move its sticks"
+                .into(),
+        );
+    };
+    if args.pace.sync != super::process_args::SyncArg::Free {
+        return refuse(format!(
+            "--sync {}: Betaflight's SITL runs on its own clock, in real time; it has no \
+             lockstep (use --sync free, the default)",
+            args.pace.sync_name()
+        ));
+    }
+    if !BETAFLIGHT_RATES_HZ.contains(&args.flight.plant_rate) {
+        return refuse(format!(
+            "--plant-rate {}: Betaflight takes states at {} to {} Hz",
+            args.flight.plant_rate,
+            BETAFLIGHT_RATES_HZ.start(),
+            BETAFLIGHT_RATES_HZ.end()
+        ));
+    }
+    Ok(Some(BetaflightOptions {
+        pilot,
+        cmd_timeout: args.cmd_timeout.unwrap_or(Duration::from_millis(100)),
+    }))
+}
+
 /// Runs the vehicle; how its run ended.
 pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
+    let betaflight = betaflight_options(&args)?;
     let flight = args.flight.flight()?;
     let opts = VehicleOptions {
         link: args.wire.link.clone(),
         bind: args.wire.bind,
-        protocol: args.wire.protocol.into(),
+        protocol: args.wire.protocol.codec(),
         sync: args.pace.sync.into(),
         wait: args.pace.wait.into(),
         params: flight.config.params,
@@ -207,6 +281,7 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
         }),
         peer_timeout: args.pace.peer_timeout(),
         export_histograms: args.pace.histograms,
+        betaflight,
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {
@@ -220,6 +295,57 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
             "hil vehicle",
             &report.summary,
         ))?;
+        if let Some(bf) = &report.betaflight {
+            super::stdout::print(&betaflight_summary(bf))?;
+        }
+    }
+    if report.ended == "controller-lost" {
+        let at = report
+            .betaflight
+            .as_ref()
+            .and_then(|b| b.controller_lost_at_s)
+            .unwrap_or(f64::NAN);
+        return Err(Failure::Ended {
+            how: report.ended.to_owned(),
+            error: anyhow::anyhow!(
+                "Betaflight was lost at t = {at:.3} s (no motor packet for {} ms): the motors \
+                 stopped and the body fell; the run ended when it landed",
+                opts.betaflight
+                    .as_ref()
+                    .map_or(0, |b| b.cmd_timeout.as_millis())
+            ),
+        });
     }
     Ok(report.ended.to_owned())
+}
+
+/// The Betaflight figures, for people.
+fn betaflight_summary(b: &BetaflightFigures) -> String {
+    let opt = |v: Option<f64>, unit: &str| v.map_or("-".to_owned(), |v| format!("{v:.4} {unit}"));
+    let l = &b.fdm_to_motor_ns;
+    format!(
+        "  Betaflight armed           {}\n  \
+         max tilt                   {:.2} deg\n  \
+         take-off done at           {}\n  \
+         altitude error rms / max   {} / {}\n  \
+         horizontal drift max/final {:.4} m / {:.4} m\n  \
+         state → motor packet       {:.1} / {:.1} / {:.1} µs (p50 / p99 / max, {} pairs)\n  \
+         packets state/motor/rc     {} / {} / {}\n  \
+         Betaflight lost at         {}\n",
+        if b.armed { "yes" } else { "no" },
+        b.attitude_max_deg,
+        opt(b.takeoff_s, "s"),
+        opt(b.altitude_rms_error_m, "m"),
+        opt(b.altitude_max_error_m, "m"),
+        b.horizontal_drift_m,
+        b.horizontal_final_m,
+        l.p50 as f64 / 1e3,
+        l.p99 as f64 / 1e3,
+        l.max as f64 / 1e3,
+        l.count,
+        b.state_packets,
+        b.motor_packets,
+        b.rc_packets,
+        opt(b.controller_lost_at_s, "s"),
+    )
 }
