@@ -994,8 +994,14 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
             v(
                 "option: out of range",
                 &[
-                    "hover:", "hover:x", "hover:0", "hover:-1", "hover:nan", "hover:inf",
-                    "hover:1e9", "hover:100.5",
+                    "hover:",
+                    "hover:x",
+                    "hover:0",
+                    "hover:-1",
+                    "hover:nan",
+                    "hover:inf",
+                    "hover:1e9",
+                    "hover:100.5",
                 ],
             ),
             vec![

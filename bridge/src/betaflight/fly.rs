@@ -5,8 +5,9 @@
 //!    state packet before that dereferences a null device) nothing goes to it; RC neither
 //!    (RC during its start-up can leave it in RX failsafe, upstream issue 12401).
 //! 2. **Prepare**: states of the body at rest on the ground at the plant rate, RC at 100 Hz with
-//!    the sticks idle, until its arming-disable flags are all clear (boot grace time, gyro and
-//!    barometer calibration, RX). That moment is t = 0 of the flight.
+//!    the sticks idle, until its arming-disable flags have been clear for a second (boot grace
+//!    time, gyro and barometer calibration, RX; the second zeroes its altitude estimate on the
+//!    ground). That moment is t = 0 of the flight.
 //! 3. **Fly**: each tick, the newest motor packet sets the rotors, the body is logged, the pilot
 //!    moves the sticks (every 10 ms), the state goes out, the plant steps. A state left
 //!    unanswered for the command timeout is a lost controller: `peer_lost` and
@@ -71,6 +72,13 @@ pub const TAKEOFF_BAND_M: f64 = 0.05;
 /// Betaflight must have had RC for this long before its flags are believed (ns): it needs a
 /// few RX task runs to see the link.
 const RC_SETTLE_NS: u64 = 500_000_000;
+/// Its arming-disable flags must have stayed clear for this long before t = 0 (ns). They clear
+/// the moment its barometer calibration ends, but its altitude estimate zeroes itself only
+/// while disarmed after that (position.c: a 0.2/0.8 average of the barometer at 100 Hz, taken
+/// as the ground on arming): arming at once took a ground from before the calibration, off by
+/// tens of metres (the calibration averages samples of the virtual barometer's default
+/// 101325 Pa, from before our first state packet, with ours at the origin's altitude).
+const FLAGS_CLEAR_NS: u64 = 1_000_000_000;
 
 #[derive(Debug, Error)]
 pub enum BetaflightError {
@@ -416,6 +424,7 @@ impl Fly<'_> {
         let limit = self.opts.peer_timeout.as_nanos() as u64;
         let rc_every = rc_every(self.opts.timing.plant_rate_hz);
         let mut rc_since: Option<u64> = None;
+        let mut clear_since: Option<u64> = None;
         pacer.start();
         loop {
             let tick = pacer.wait();
@@ -436,6 +445,11 @@ impl Fly<'_> {
             let settled = rc_since.is_some_and(|t| now.saturating_sub(t) >= RC_SETTLE_NS);
             let flags = self.monitor.shared().arming_disabled();
             if settled && flags == Some(0) {
+                clear_since.get_or_insert(now);
+            } else {
+                clear_since = None;
+            }
+            if clear_since.is_some_and(|t| now.saturating_sub(t) >= FLAGS_CLEAR_NS) {
                 pacer.finish_step();
                 pacer.reset_stats();
                 return Ok(Some(now));
