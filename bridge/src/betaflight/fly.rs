@@ -73,11 +73,9 @@ pub const TAKEOFF_BAND_M: f64 = 0.05;
 /// few RX task runs to see the link.
 const RC_SETTLE_NS: u64 = 500_000_000;
 /// Its arming-disable flags must have stayed clear for this long before t = 0 (ns). They clear
-/// the moment its barometer calibration ends, but its altitude estimate zeroes itself only
-/// while disarmed after that (position.c: a 0.2/0.8 average of the barometer at 100 Hz, taken
-/// as the ground on arming): arming at once took a ground from before the calibration, off by
-/// tens of metres (the calibration averages samples of the virtual barometer's default
-/// 101325 Pa, from before our first state packet, with ours at the origin's altitude).
+/// the moment its barometer calibration ends, but its altitude estimate takes its ground only
+/// while disarmed after that (position.c: a 0.2/0.8 average of the barometer, taken as the
+/// ground on arming).
 const FLAGS_CLEAR_NS: u64 = 1_000_000_000;
 
 #[derive(Debug, Error)]
@@ -364,7 +362,12 @@ impl Fly<'_> {
     fn send_state(&mut self) -> Result<(), VehicleError> {
         let s = *self.plant.state();
         let f = self.plant.specific_force();
-        let alt = self.opts.origin.alt_m + s[state::Z];
+        // The barometer's datum is the start point at sea level, not `--origin`'s altitude:
+        // Betaflight's barometer calibration also averages its virtual barometer's default
+        // 101325 Pa, read before our first state packet, so a ground at any other pressure
+        // leaves it a ground between the two (23 m off with 488 m), which its altitude
+        // estimate removes only as fast as its starved low-priority altitude task runs.
+        let alt = s[state::Z];
         let stamp = self.state_packets as f64 * STAMP_STEP_S;
         encode_state(stamp, &s, f, alt, &mut self.state_out);
         // The realtime clock: that of the kernel's receive time stamps of the answers.
