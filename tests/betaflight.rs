@@ -227,9 +227,9 @@ fn script(dir: &Path, rows: &[&str]) -> String {
     path.display().to_string()
 }
 
-/// Arm in ANGLE mode at once, lift off hard for 0.8 s, then about the hover throttle (the
-/// airframe's, Betaflight's motor idle and min_check: docs/betaflight.md): the body climbs to
-/// 1-2 m and coasts there, sticks centred.
+/// Arm in ANGLE mode at once, lift off hard for 0.8 s, then the hover throttle (the airframe's,
+/// Betaflight's motor idle and min_check: docs/betaflight.md): thrust about the weight, the body
+/// coasts upward at the speed it took (about 2.4 m/s, 2.7 m up at t = 2 s), sticks centred.
 const TAKE_OFF: [&str; 3] = [
     "0,1500,1500,1000,1500,2000,2000",
     "0.5,1500,1500,1800,1500,2000,2000",
@@ -425,11 +425,28 @@ fn a_right_roll_stick_rolls_the_body_right_and_moves_it_right() {
     let x = l.during("x", 2.5, 4.5);
     assert!(x.iter().all(|v| v.abs() < 0.1));
     // Betaflight saw the same roll, with its sign: right side down is its positive roll (its
-    // MSP answers are up to a few tens of ms old, a few degrees during the step).
+    // MSP answers are up to a few tens of ms old, a few degrees during the step). Its range is
+    // within the body's own: the body does roll left for a moment, when the stick is centred
+    // again (its stick feedforward overshoots a step stick both ways), so the low end is
+    // compared with the body's, not with 0.
     let msp = &r["msp"];
     let roll = msp["roll_range_deg"].as_array().unwrap();
+    let phi_all: Vec<f64> = l
+        .during("phi", 0.0, 1e9)
+        .iter()
+        .map(|p| p.to_degrees())
+        .collect();
+    let phi_min = phi_all.iter().copied().fold(f64::INFINITY, f64::min);
+    let phi_max = phi_all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     assert!(roll[1].as_f64().unwrap() > 9.0, "{msp:#}");
-    assert!(roll[0].as_f64().unwrap() > -1.0, "{msp:#}");
+    assert!(
+        roll[1].as_f64().unwrap() < phi_max + 1.0,
+        "{phi_max} {msp:#}"
+    );
+    assert!(
+        roll[0].as_f64().unwrap() > phi_min - 1.0,
+        "{phi_min} {msp:#}"
+    );
     assert!(
         msp["attitude_max_error_deg"][0].as_f64().unwrap() < 6.0,
         "{msp:#}"
