@@ -28,6 +28,7 @@ use hil_plant::{Disturbance, Params, state};
 use serde::Serialize;
 use thiserror::Error;
 
+use crate::betaflight::fly::{self, BetaflightError, BetaflightFigures, BetaflightOptions};
 use crate::codec::{Protocol, Received, VehicleCodec};
 use crate::frames::Origin;
 use crate::observation::DropCounts;
@@ -59,6 +60,8 @@ pub struct VehicleOptions {
     pub rt: hil_common::rt::RtRequest,
     /// The MCAP file and the live view, opened by the caller before the flight.
     pub recording: Option<Recording>,
+    /// Betaflight's SITL is the peer (`--protocol betaflight`): `protocol` is not used.
+    pub betaflight: Option<BetaflightOptions>,
 }
 
 #[derive(Debug, Error)]
@@ -73,6 +76,8 @@ pub enum VehicleError {
     Pacer(#[from] PacerError),
     #[error(transparent)]
     Rt(#[from] hil_common::rt::RtError),
+    #[error(transparent)]
+    Betaflight(#[from] BetaflightError),
     #[error("no command from the bridge over {link} for {waited_ms} ms (at t = {sim_time:.3} s)")]
     NoCommand {
         link: String,
@@ -108,6 +113,9 @@ pub struct VehicleReport {
     /// What the recording (`--mcap`, `--foxglove`) wrote and streamed, if there is one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingFigures>,
+    /// `--protocol betaflight`: the flight's figures.
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub betaflight: Option<BetaflightFigures>,
 }
 
 struct Vehicle<'a> {
@@ -139,6 +147,9 @@ struct Vehicle<'a> {
 const RESEND_NS: u64 = 20_000_000;
 
 pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, VehicleError> {
+    if let Some(bf) = &opts.betaflight {
+        return fly::run(opts, bf, shutdown);
+    }
     let wire = wire::open(&opts.link, opts.bind)?;
     tracing::info!("vehicle: {} over {}", opts.protocol.name(), wire.describe());
     let start = opts.reference.start();
@@ -228,6 +239,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
             .export_histograms
             .then(|| histogram_map(&[("round_trip_ns", &v.round_trip)])),
         recording: log_end.and_then(|e| e.recording),
+        betaflight: None,
     })
 }
 
@@ -236,13 +248,11 @@ impl Vehicle<'_> {
         (self.plant.time() * 1e6).round() as u64
     }
 
-    /// The specific force in body FRD, for ArduPilot's IMU: the thrust only (no drag model).
+    /// The specific force in body FRD, for ArduPilot's IMU (standing on the ground: −g along
+    /// D, the floor's reaction).
     fn accel_body_frd(&self) -> [f64; 3] {
-        [
-            0.0,
-            0.0,
-            -self.plant.inputs()[0] / self.plant.model().mass(),
-        ]
+        let [x, y, z] = self.plant.specific_force();
+        [x, -y, -z]
     }
 
     /// One read of the wire; an oversized datagram is dropped whole and counted.
