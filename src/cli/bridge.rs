@@ -304,9 +304,12 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
         peer_timeout: args.pace.peer_timeout(),
         export_histograms: args.pace.histograms,
         // Free: the vehicle's own real-time loop; lockstep runs as fast as the bridge answers.
+        // Beside Betaflight's SITL, which runs at normal priority on the same two cores, `auto`
+        // asks for no SCHED_FIFO: a real-time simulator starved it once in nine flights here
+        // (its arming flags never stayed clear for a second); `--rt-priority N` still does.
         rt: args.rt.request(
             args.pace.wait.into(),
-            args.pace.sync != super::process_args::SyncArg::Lockstep,
+            args.pace.sync != super::process_args::SyncArg::Lockstep && betaflight.is_none(),
         ),
         recording,
         betaflight,
