@@ -563,12 +563,6 @@ impl LogWriter {
         self.join().map(|w| w.rows)
     }
 
-    /// [`LogWriter::finish`], then the [`EndRecord`] saying the run ended as `ended`.
-    pub fn finish_with_end(self, ended: &str, dropped_rows: u64) -> Result<u64, RunLogError> {
-        self.finish_all(ended, dropped_rows)
-            .map(|e| e.csv_rows.unwrap_or(0))
-    }
-
     /// Writes what is left; ends the CSV log with its [`EndRecord`] and the MCAP file with an
     /// `ended` event and its `hil.end` metadata (how the run ended, rows, drops); stops the
     /// live view.
