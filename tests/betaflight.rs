@@ -426,18 +426,15 @@ fn a_right_roll_stick_rolls_the_body_right_and_moves_it_right() {
     assert!(x.iter().all(|v| v.abs() < 0.1));
     // Betaflight saw the same roll, with its sign: right side down is its positive roll (its
     // MSP answers are up to a few tens of ms old, a few degrees during the step). Its range is
-    // within the body's own: the body does roll left for a moment, when the stick is centred
-    // again (its stick feedforward overshoots a step stick both ways), so the low end is
-    // compared with the body's, not with 0.
+    // within the body's own at the moments it was asked and answered: the body does roll left
+    // for a moment, when the stick is centred again (its stick feedforward overshoots a step
+    // stick both ways), so the low end is compared with the body's, not with 0. The body's
+    // range is the monitor's, not the log's: a log that dropped rows on a loaded machine can
+    // miss a peak that Betaflight saw.
     let msp = &r["msp"];
     let roll = msp["roll_range_deg"].as_array().unwrap();
-    let phi_all: Vec<f64> = l
-        .during("phi", 0.0, 1e9)
-        .iter()
-        .map(|p| p.to_degrees())
-        .collect();
-    let phi_min = phi_all.iter().copied().fold(f64::INFINITY, f64::min);
-    let phi_max = phi_all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let body = msp["body_roll_range_deg"].as_array().unwrap();
+    let (phi_min, phi_max) = (body[0].as_f64().unwrap(), body[1].as_f64().unwrap());
     assert!(roll[1].as_f64().unwrap() > 9.0, "{msp:#}");
     assert!(
         roll[1].as_f64().unwrap() < phi_max + 1.0,
@@ -447,6 +444,19 @@ fn a_right_roll_stick_rolls_the_body_right_and_moves_it_right() {
         roll[0].as_f64().unwrap() > phi_min - 1.0,
         "{phi_min} {msp:#}"
     );
+    // Where the log kept every row, it holds the same peaks (to its printed precision).
+    let end: Value =
+        serde_json::from_str(&std::fs::read_to_string(f.path("run.csv.end.json")).unwrap())
+            .unwrap();
+    if end["dropped_rows"].as_u64() == Some(0) {
+        let phi_all: Vec<f64> = l
+            .during("phi", 0.0, 1e9)
+            .iter()
+            .map(|p| p.to_degrees())
+            .collect();
+        let log_max = phi_all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        assert!(log_max > phi_max - 0.01, "{log_max} {phi_max} {end:#}");
+    }
     assert!(
         msp["attitude_max_error_deg"][0].as_f64().unwrap() < 6.0,
         "{msp:#}"

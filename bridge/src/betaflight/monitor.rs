@@ -114,6 +114,10 @@ pub struct MspView {
     /// frame's signs.
     pub roll_range_deg: Option<[f64; 2]>,
     pub pitch_range_deg: Option<[f64; 2]>,
+    /// The body's lowest and highest roll φ (deg) at the moments it was asked and answered:
+    /// the range its roll is to be compared with, from the loop's own state (a log that
+    /// dropped rows under load can miss a peak that Betaflight saw).
+    pub body_roll_range_deg: Option<[f64; 2]>,
     /// Its accelerometer on the ground, in g (forward, left, up), the last reading there.
     pub acc_on_ground_g: Option<[f64; 3]>,
     /// Its accelerometer in the air, the last reading there (in g).
@@ -287,6 +291,8 @@ fn ask(
             |r: Option<[f64; 2]>, v: f64| Some(r.map_or([v, v], |[lo, hi]| [lo.min(v), hi.max(v)]));
         view.roll_range_deg = widen(view.roll_range_deg, bf[0]);
         view.pitch_range_deg = widen(view.pitch_range_deg, bf[1]);
+        view.body_roll_range_deg = widen(view.body_roll_range_deg, before[0]);
+        view.body_roll_range_deg = widen(view.body_roll_range_deg, after[0]);
     }
     if let Some((acc, _gyro)) = msp::parse_raw_imu(&a[2]) {
         let g = acc.map(|v| f64::from(v) / ACC_1G);
