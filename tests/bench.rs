@@ -99,12 +99,36 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
             c["name"]
         );
     }
-    assert!(
-        v["floor"]["iceoryx2_round_trip_ns"]["count"]
-            .as_u64()
-            .unwrap()
-            > 1000
-    );
+    assert!(v["floor"]["round_trip_ns"]["count"].as_u64().unwrap() > 1000);
+    assert!(v["floor"]["round_trips_per_s"].as_f64().unwrap() > 0.0);
+    // The floor paced as the cases are: 1 kHz, hybrid, about the case's second of round trips.
+    let paced = &v["floor"]["paced_round_trip_ns"]["1000/hybrid"];
+    assert!(paced["count"].as_u64().unwrap() > 500, "{}", v["floor"]);
+    for c in cases {
+        // What each process cost: its CPU time over the case, within the case's wall time.
+        let wall = c["wall_ns"].as_u64().unwrap();
+        assert!(wall > 1_000_000_000, "{}: wall {wall}", c["name"]);
+        for role in ["plant", "controller"] {
+            let cpu = c["cpu_ns"][role].as_u64().unwrap();
+            assert!(
+                cpu > 0 && cpu < 2 * wall,
+                "{} {role}: {cpu} of {wall}",
+                c["name"]
+            );
+        }
+        let (p50, flat, paced_p50) = (
+            c["latency_ns"]["p50"].as_f64().unwrap(),
+            v["floor"]["round_trip_ns"]["p50"].as_f64().unwrap(),
+            paced["p50"].as_f64().unwrap(),
+        );
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-9 * b.abs().max(1.0);
+        assert!(close(c["vs_floor_p50"].as_f64().unwrap(), p50 / flat));
+        assert!(close(
+            c["vs_paced_floor_p50"].as_f64().unwrap(),
+            p50 / paced_p50
+        ));
+        assert!(c["steps_per_s"].as_f64().unwrap() > 0.0);
+    }
     assert!(
         v["floor"]["timer_loop_wake_late_ns"]["count"]
             .as_u64()
@@ -115,9 +139,14 @@ fn a_small_bench_writes_its_table_json_hgrm_files_and_plot() {
     let files = std::fs::read_dir(&hgrm).unwrap().count();
     // Per case: the controller's compute, gap between States, wake-up lateness, period and step
     // time, and the plant's latency, the controller's compute as its commands say, gap between
-    // commands, wake-up lateness, period and step time; then the two floors.
-    assert_eq!(files, 3 * 11 + 2, "one .hgrm per histogram");
-    let text = std::fs::read_to_string(hgrm.join("floor--iceoryx2_round_trip_ns.hgrm")).unwrap();
+    // commands, wake-up lateness, period and step time; then the three floors (flat out, paced,
+    // the timer loop).
+    assert_eq!(files, 3 * 11 + 3, "one .hgrm per histogram");
+    assert!(
+        hgrm.join("floor--paced_round_trip_ns--1000_hybrid.hgrm")
+            .exists()
+    );
+    let text = std::fs::read_to_string(hgrm.join("floor--round_trip_ns.hgrm")).unwrap();
     assert!(text.starts_with("       Value     Percentile TotalCount 1/(1-Percentile)"));
     assert!(text.contains("Total count"));
     assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
@@ -210,6 +239,17 @@ fn bench_bridge_adds_the_round_trip_through_the_bridge_next_to_its_iceoryx2_twin
         );
     }
     assert!(bridge["loop_allocations"][0].is_u64() && bridge["loop_allocations"][1].is_u64());
+    // Each of its three processes' CPU time; lockstep has no paced floor to be held against.
+    for role in ["vehicle", "bridge", "controller"] {
+        assert!(bridge["cpu_ns"][role].as_u64().unwrap() > 0, "{role}");
+    }
+    assert!(bridge["vs_paced_floor_p50"].is_null());
+    assert!(
+        v["floor"]["paced_round_trip_ns"]
+            .as_object()
+            .unwrap()
+            .is_empty()
+    );
     assert_eq!(cases[0]["bridge_latency_ns"]["count"], 0);
     let ratios = v["ratios"].as_array().unwrap();
     assert_eq!(ratios.len(), 1);

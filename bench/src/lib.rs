@@ -74,7 +74,26 @@ pub struct Bench {
     /// The cases that were measured.
     pub results: Vec<CaseResult>,
     pub floor_round_trip: Histogram<u64>,
+    /// The paced floors by `RATE/WAIT` (`1000/hybrid`).
+    pub floor_paced: BTreeMap<String, Histogram<u64>>,
     pub floor_timer: Histogram<u64>,
+}
+
+/// The waits of the paced cases (free and triggered), each once, in the order first met: the
+/// paced floors to measure.
+fn paced_waits(cases: &[Case]) -> Vec<String> {
+    let mut waits: Vec<String> = Vec::new();
+    for c in cases.iter().filter(|c| c.sync != "lockstep") {
+        if !waits.contains(&c.wait) {
+            waits.push(c.wait.clone());
+        }
+    }
+    waits
+}
+
+/// The key of a paced floor: `RATE/WAIT`, the rate in Hz as written (`1000/hybrid`).
+pub fn paced_key(rate_hz: f64, wait: &str) -> String {
+    format!("{rate_hz}/{wait}")
 }
 
 /// Runs the floor, then every case; `progress(done, total, what)` after each step. A case that
@@ -85,16 +104,32 @@ pub fn run(
     opts: &BenchOptions,
     progress: &mut dyn FnMut(usize, usize, &str),
 ) -> Result<Bench, BenchError> {
-    let total = opts.cases.len() + 2;
+    let waits = paced_waits(&opts.cases);
+    let total = opts.cases.len() + 2 + waits.len();
     let r = &opts.run;
     progress(0, total, "floor: raw iceoryx2 round trip");
-    let floor_round_trip = floor::iceoryx2_round_trip(&r.ipc, r.cpus, opts.floor_round_trips)?;
-    progress(1, total, "floor: bare timer loop");
+    let flat = floor::iceoryx2_round_trip(&r.ipc, r.cpus, opts.floor_round_trips)?;
+    let mut floor_paced = BTreeMap::new();
+    let period_ns = (1e9 / r.rate_hz).round() as u64;
+    for (i, wait) in waits.iter().enumerate() {
+        let key = paced_key(r.rate_hz, wait);
+        progress(1 + i, total, &format!("floor: paced round trip {key}"));
+        let pace = floor::Pace {
+            period_ns,
+            wait: wait
+                .parse()
+                .map_err(|e| BenchError::Floor(format!("wait `{wait}`: {e}")))?,
+            round_trips: ((r.duration_s * r.rate_hz) as u64).max(100),
+        };
+        floor_paced.insert(key, floor::iceoryx2_paced_round_trip(&r.ipc, r.cpus, pace)?);
+    }
+    let done = 1 + waits.len();
+    progress(done, total, "floor: bare timer loop");
     let floor_timer = floor::timer_loop(r.cpus.1, r.rate_hz, r.duration_s, r.rt_priority);
     let mut results = Vec::with_capacity(opts.cases.len());
     let mut cases = Vec::with_capacity(opts.cases.len());
     for (i, case) in opts.cases.iter().enumerate() {
-        progress(2 + i, total, &case.name());
+        progress(done + 1 + i, total, &case.name());
         match runner::run_case(r, case, i) {
             Ok(result) => {
                 cases.push(CaseReport::new(&result));
@@ -117,6 +152,16 @@ pub fn run(
                     "controller": f.controller["processes"]["controller"]["rt"],
                 })
             });
+    let floor = Floor {
+        round_trip_ns: report::summary(Some(&flat.hist)),
+        round_trips_per_s: flat.per_s,
+        paced_round_trip_ns: floor_paced
+            .iter()
+            .map(|(k, h)| (k.clone(), report::summary(Some(h))))
+            .collect(),
+        timer_loop_wake_late_ns: report::summary(Some(&floor_timer)),
+    };
+    report::against_floor(&mut cases, &floor, r.rate_hz);
     let report = BenchReport {
         machine: machine::Machine::describe(),
         settings: Settings {
@@ -133,16 +178,15 @@ pub fn run(
             granted,
         },
         ratios: report::ratios(&cases),
+        goals: report::goals(&cases, &floor),
         cases,
-        floor: Floor {
-            iceoryx2_round_trip_ns: report::summary(Some(&floor_round_trip)),
-            timer_loop_wake_late_ns: report::summary(Some(&floor_timer)),
-        },
+        floor,
     };
     Ok(Bench {
         report,
         results,
-        floor_round_trip,
+        floor_round_trip: flat.hist,
+        floor_paced,
         floor_timer,
     })
 }
@@ -156,10 +200,13 @@ impl Bench {
                 m.insert(format!("{}--{}", r.case.name().replace('/', "_"), name), h);
             }
         }
-        m.insert(
-            "floor--iceoryx2_round_trip_ns".into(),
-            &self.floor_round_trip,
-        );
+        m.insert("floor--round_trip_ns".into(), &self.floor_round_trip);
+        for (key, h) in &self.floor_paced {
+            m.insert(
+                format!("floor--paced_round_trip_ns--{}", key.replace('/', "_")),
+                h,
+            );
+        }
         m.insert("floor--timer_loop_wake_late_ns".into(), &self.floor_timer);
         m
     }
@@ -195,6 +242,12 @@ impl Bench {
             label: "floor: raw iceoryx2 round trip".into(),
             hist: &self.floor_round_trip,
         });
+        for (key, h) in &self.floor_paced {
+            series.push(percentile_plot::Series {
+                label: format!("floor: paced {key}"),
+                hist: h,
+            });
+        }
         let m = &self.report.machine;
         let title = format!(
             "State → command latency, {} Hz, plant on CPU {}, controller on CPU {} ({}, {} cores)",

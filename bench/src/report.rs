@@ -1,5 +1,6 @@
 //! The benchmark's report: the JSON shape, the table on stdout, the ratios.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use hdrhistogram::Histogram;
@@ -80,12 +81,52 @@ pub struct CaseFigures {
     /// iceoryx2 round trip through the controller, and the bridge's decoding and encoding);
     /// empty in the other cases.
     pub bridge_latency_ns: LatencySummary,
+    /// CPU time of each process over the case (user + system, every thread, from its start to
+    /// its end, as `wait4` reported it), by role: `plant`, `controller` (a bridge case:
+    /// `vehicle`, `bridge`, `controller`).
+    pub cpu_ns: BTreeMap<String, u64>,
+    /// The case's wall time: the longest-lived of its processes, from its start to its end.
+    pub wall_ns: u64,
+    /// Plant steps per second of its loop (lockstep: as fast as the round trips go).
+    pub steps_per_s: f64,
+    /// State → command p50 against the flat-out raw iceoryx2 round trip's p50 of the same run.
+    pub vs_floor_p50: Option<f64>,
+    /// Against the raw round trip paced at the case's rate with the case's wait (free and
+    /// triggered), of the same run.
+    pub vs_paced_floor_p50: Option<f64>,
 }
 
+impl CaseFigures {
+    /// A process's CPU time over the case as a share of one core (0.25: a quarter).
+    pub fn core_share(&self, role: &str) -> Option<f64> {
+        let cpu = *self.cpu_ns.get(role)?;
+        (self.wall_ns > 0).then(|| cpu as f64 / self.wall_ns as f64)
+    }
+}
+
+/// What the rig is measured against, in the same run.
 #[derive(Debug, Clone, Serialize)]
 pub struct Floor {
-    pub iceoryx2_round_trip_ns: LatencySummary,
+    /// The raw iceoryx2 round trip of the same payloads, busy-polling, back to back.
+    pub round_trip_ns: LatencySummary,
+    /// How many of those per second.
+    pub round_trips_per_s: f64,
+    /// The same round trip paced at the cases' rate with each of their waits, by `RATE/WAIT`.
+    pub paced_round_trip_ns: BTreeMap<String, LatencySummary>,
+    /// A bare loop sleeping to absolute deadlines: its wake-up lateness.
     pub timer_loop_wake_late_ns: LatencySummary,
+}
+
+/// One of the performance goals (issue 13), judged from this run's own figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct Goal {
+    /// What is compared, e.g. `lqr/triggered/spin p50 / lqr/lockstep/spin p50`.
+    pub what: String,
+    pub value: f64,
+    /// Met when `value <= limit` (or `>=` for a floor-relative rate: `at_least`).
+    pub limit: f64,
+    pub at_least: bool,
+    pub met: bool,
 }
 
 /// A baseline's latency against the same case on iceoryx2.
@@ -104,6 +145,8 @@ pub struct BenchReport {
     pub cases: Vec<CaseReport>,
     pub floor: Floor,
     pub ratios: Vec<Ratio>,
+    /// The goals this run's cases can judge, met or not.
+    pub goals: Vec<Goal>,
 }
 
 impl BenchReport {
@@ -179,6 +222,11 @@ impl CaseFigures {
             period_ns: summary(r.hist.get("period_ns")),
             plant_wake_late_ns: summary(r.hist.get("plant_wake_late_ns")),
             bridge_latency_ns: LatencySummary::default(),
+            cpu_ns: cpu(r),
+            wall_ns: wall(r),
+            steps_per_s: r.plant["steps_per_s"].as_f64().unwrap_or(0.0),
+            vs_floor_p50: None,
+            vs_paced_floor_p50: None,
         }
     }
 
@@ -223,8 +271,145 @@ impl CaseFigures {
             period_ns: summary(r.hist.get("period_ns")),
             plant_wake_late_ns: LatencySummary::default(),
             bridge_latency_ns: summary(r.hist.get("bridge_latency_ns")),
+            cpu_ns: cpu(r),
+            wall_ns: wall(r),
+            steps_per_s: v["summary"]["steps_per_s"]
+                .as_f64()
+                .or_else(|| v["steps_per_s"].as_f64())
+                .unwrap_or(0.0),
+            vs_floor_p50: None,
+            vs_paced_floor_p50: None,
         }
     }
+}
+
+fn cpu(r: &CaseResult) -> BTreeMap<String, u64> {
+    r.usage
+        .iter()
+        .map(|(role, u)| (role.clone(), u.cpu_ns))
+        .collect()
+}
+
+fn wall(r: &CaseResult) -> u64 {
+    r.usage.values().map(|u| u.wall_ns).max().unwrap_or(0)
+}
+
+fn ratio(x: u64, y: u64) -> Option<f64> {
+    (y > 0).then(|| x as f64 / y as f64)
+}
+
+/// Each case's p50 against the floors of the same run: the flat-out one, and the one paced at
+/// its rate with its wait (free and triggered cases).
+pub fn against_floor(cases: &mut [CaseReport], floor: &Floor, rate_hz: f64) {
+    for c in cases.iter_mut() {
+        let paced = (c.sync != "lockstep")
+            .then(|| {
+                floor
+                    .paced_round_trip_ns
+                    .get(&crate::paced_key(rate_hz, &c.wait))
+            })
+            .flatten();
+        if let Some(f) = &mut c.figures {
+            f.vs_floor_p50 = ratio(f.latency_ns.p50, floor.round_trip_ns.p50);
+            f.vs_paced_floor_p50 = paced.and_then(|p| ratio(f.latency_ns.p50, p.p50));
+        }
+    }
+}
+
+/// The performance goals that this run's cases can judge (on iceoryx2, for each law measured):
+/// triggered/spin against lockstep/spin (p50 ≤ 1.3×, p99 ≤ 3×); triggered/hybrid against
+/// triggered/spin (p50 ≤ 1.5×) with its controller under 20 % of a core; the controller's
+/// compute in the loop (p99 ≤ 1 µs for `lqr` and `dlqr`, ≤ 2 µs for `fl`); lockstep flat out at
+/// ≥ 0.9× the raw round trips per second.
+pub fn goals(cases: &[CaseReport], floor: &Floor) -> Vec<Goal> {
+    let find = |law: &str, sync: &str, wait: &str| {
+        cases
+            .iter()
+            .find(|c| c.transport == "iceoryx2" && c.law == law && c.sync == sync && c.wait == wait)
+            .and_then(|c| c.figures.as_ref())
+    };
+    let at_most = |what: String, value: Option<f64>, limit: f64| {
+        value.map(|value| Goal {
+            what,
+            value,
+            limit,
+            at_least: false,
+            met: value <= limit,
+        })
+    };
+    let mut laws: Vec<&str> = Vec::new();
+    for c in cases
+        .iter()
+        .filter(|c| c.transport == "iceoryx2" && c.law != "external")
+    {
+        if !laws.contains(&c.law.as_str()) {
+            laws.push(&c.law);
+        }
+    }
+    let mut out = Vec::new();
+    for law in laws {
+        let ts = find(law, "triggered", "spin");
+        let ls = find(law, "lockstep", "spin");
+        let th = find(law, "triggered", "hybrid");
+        if let (Some(t), Some(l)) = (ts, ls) {
+            out.extend(at_most(
+                format!("{law}/triggered/spin p50 / {law}/lockstep/spin p50"),
+                ratio(t.latency_ns.p50, l.latency_ns.p50),
+                1.3,
+            ));
+            out.extend(at_most(
+                format!("{law}/triggered/spin p99 / {law}/lockstep/spin p99"),
+                ratio(t.latency_ns.p99, l.latency_ns.p99),
+                3.0,
+            ));
+        }
+        if let (Some(h), Some(t)) = (th, ts) {
+            out.extend(at_most(
+                format!("{law}/triggered/hybrid p50 / {law}/triggered/spin p50"),
+                ratio(h.latency_ns.p50, t.latency_ns.p50),
+                1.5,
+            ));
+        }
+        if let Some(h) = th {
+            out.extend(at_most(
+                format!("{law}/triggered/hybrid controller CPU (share of a core)"),
+                h.core_share("controller"),
+                0.2,
+            ));
+        }
+        let compute_limit = match law {
+            "lqr" | "dlqr" => Some(1_000.0),
+            "fl" => Some(2_000.0),
+            _ => None,
+        };
+        if let Some(limit) = compute_limit {
+            for c in cases
+                .iter()
+                .filter(|c| c.transport == "iceoryx2" && c.law == law)
+            {
+                if let Some(f) = &c.figures {
+                    out.extend(at_most(
+                        format!("{} compute p99 (ns)", c.name),
+                        (f.compute_ns.count > 0).then_some(f.compute_ns.p99 as f64),
+                        limit,
+                    ));
+                }
+            }
+        }
+        if let Some(l) = ls
+            && floor.round_trips_per_s > 0.0
+        {
+            let value = l.steps_per_s / floor.round_trips_per_s;
+            out.push(Goal {
+                what: format!("{law}/lockstep/spin steps/s / raw round trips/s"),
+                value,
+                limit: 0.9,
+                at_least: true,
+                met: value >= 0.9,
+            });
+        }
+    }
+    out
 }
 
 /// Baseline / iceoryx2 at p50 and p99 of the State → command latency, case by case (where both
@@ -371,11 +556,16 @@ pub fn table(r: &BenchReport) -> String {
             }
         }
         match title {
-            t if t.starts_with("State") => row(
-                &mut s,
-                "floor: raw iceoryx2 round trip",
-                &r.floor.iceoryx2_round_trip_ns,
-            ),
+            t if t.starts_with("State") => {
+                row(
+                    &mut s,
+                    "floor: raw iceoryx2 round trip",
+                    &r.floor.round_trip_ns,
+                );
+                for (key, h) in &r.floor.paced_round_trip_ns {
+                    row(&mut s, &format!("floor: paced {key}"), h);
+                }
+            }
             t if t.contains("lateness") => row(
                 &mut s,
                 "floor: bare timer loop (sleep)",
@@ -438,20 +628,52 @@ pub fn table(r: &BenchReport) -> String {
             );
         }
     }
-    let rt = r.floor.iceoryx2_round_trip_ns;
+    let rt = r.floor.round_trip_ns;
     if rt.count > 0 {
         let _ = writeln!(
             s,
-            "\nours / raw iceoryx2 round trip, State → command latency"
+            "\nagainst the floor (raw iceoryx2 round trip: {:.0} per second flat out), and what \
+             each process cost",
+            r.floor.round_trips_per_s
         );
-        for c in r.cases.iter().filter(|c| c.transport == "iceoryx2") {
+        let _ = writeln!(
+            s,
+            "  {:<36} {:>9} {:>9} {:>9} {:>12} {:>11} {:>10}",
+            "", "p50/flat", "p99/flat", "p50/paced", "steps/s", "plant core", "ctrl core"
+        );
+        let pct = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{:.1} %", 100.0 * x));
+        for c in r.cases.iter() {
             let Some(f) = &c.figures else { continue };
+            let plant = if f.cpu_ns.contains_key("plant") {
+                "plant"
+            } else {
+                "vehicle"
+            };
             let _ = writeln!(
                 s,
-                "  {:<36} p50 {:>6.2}×   p99 {:>6.2}×",
+                "  {:<36} {:>8.2}× {:>8.2}× {:>9} {:>12.0} {:>11} {:>10}",
                 c.name,
                 f.latency_ns.p50 as f64 / rt.p50.max(1) as f64,
-                f.latency_ns.p99 as f64 / rt.p99.max(1) as f64
+                f.latency_ns.p99 as f64 / rt.p99.max(1) as f64,
+                f.vs_paced_floor_p50
+                    .map_or("-".to_owned(), |x| format!("{}×", times(x))),
+                f.steps_per_s,
+                pct(f.core_share(plant)),
+                pct(f.core_share("controller")),
+            );
+        }
+    }
+    if !r.goals.is_empty() {
+        let _ = writeln!(s, "\ngoals (this run's own figures)");
+        for g in &r.goals {
+            let _ = writeln!(
+                s,
+                "  {:<64} {:>10.3} {} {:<8} {}",
+                g.what,
+                g.value,
+                if g.at_least { ">=" } else { "<=" },
+                g.limit,
+                if g.met { "met" } else { "NOT met" }
             );
         }
     }

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use hdrhistogram::Histogram;
 use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::IpcOptions;
-use hil_common::supervisor::{ChildId, ChildSpec, Finished, Supervisor};
+use hil_common::supervisor::{ChildId, ChildSpec, Finished, Supervisor, Usage};
 use serde_json::Value;
 
 use crate::BenchError;
@@ -53,6 +53,9 @@ pub struct CaseResult {
     pub hist: BTreeMap<String, Histogram<u64>>,
     /// Whether SCHED_FIFO was asked for (never for a spinning case while RT throttling is on).
     pub fifo: bool,
+    /// What each process cost over the case, by role (`plant`, `controller`; a bridge case's
+    /// `vehicle` and `bridge`), from its start to its end.
+    pub usage: BTreeMap<String, Usage>,
 }
 
 /// The whole histograms of one process's report (`figures` holds its `histograms`).
@@ -73,8 +76,14 @@ fn supervise(
     sup: &mut Supervisor,
     ids: &[ChildId],
     limit: Duration,
-) -> Result<Vec<Value>, BenchError> {
+) -> Result<Reports, BenchError> {
     supervise_reports(case, sup, ids, limit, &[])
+}
+
+/// The children's JSON reports, in order, and what each cost by role.
+struct Reports {
+    json: Vec<Value>,
+    usage: BTreeMap<String, Usage>,
 }
 
 /// [`supervise`], where the children in `optional` may print no JSON report (a program of the
@@ -85,7 +94,7 @@ fn supervise_reports(
     ids: &[ChildId],
     limit: Duration,
     optional: &[ChildId],
-) -> Result<Vec<Value>, BenchError> {
+) -> Result<Reports, BenchError> {
     let deadline = Instant::now() + limit;
     let mut failed: Option<(String, String)> = None;
     while failed.is_none() && ids.iter().any(|&id| sup.alive(id)) {
@@ -120,7 +129,11 @@ fn supervise_reports(
             message,
         });
     }
-    finished
+    let usage = finished
+        .iter()
+        .filter_map(|f| f.usage.map(|u| (f.role.clone(), u)))
+        .collect();
+    let json = finished
         .iter()
         .zip(ids)
         .map(|(f, id)| match serde_json::from_slice(&f.stdout) {
@@ -132,7 +145,8 @@ fn supervise_reports(
                 message: format!("its report is not JSON: {e}"),
             }),
         })
-        .collect()
+        .collect::<Result<_, _>>()?;
+    Ok(Reports { json, usage })
 }
 
 fn spawn(sup: &mut Supervisor, spec: ChildSpec) -> Result<ChildId, BenchError> {
@@ -246,7 +260,8 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
     if let Ok(config) = opts.ipc.config() {
         hil_common::ipc::leave_domain(&config);
     }
-    let mut reports = reports?.into_iter();
+    let Reports { json, usage } = reports?;
+    let mut reports = json.into_iter();
     let (plant, controller) = (
         reports.next().unwrap_or_default(),
         reports.next().unwrap_or_default(),
@@ -271,6 +286,7 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
         bridge: None,
         hist,
         fifo,
+        usage,
     })
 }
 
@@ -363,8 +379,9 @@ fn run_bridge_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseR
     args.extend(rt_args(opts, fifo));
     args.extend(["--cpu".into(), opts.cpus.1.to_string()]);
     let controller = spawn(&mut sup, ChildSpec::new("controller", &opts.exe, args))?;
-    let mut reports =
-        supervise(case, &mut sup, &[vehicle, bridge, controller], limit(opts))?.into_iter();
+    let Reports { json, usage } =
+        supervise(case, &mut sup, &[vehicle, bridge, controller], limit(opts))?;
+    let mut reports = json.into_iter();
     let (vehicle, bridge, controller) = (
         reports.next().unwrap_or_default(),
         reports.next().unwrap_or_default(),
@@ -385,5 +402,6 @@ fn run_bridge_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseR
         bridge: Some(bridge),
         hist,
         fifo,
+        usage,
     })
 }

@@ -125,6 +125,18 @@ impl ChildSpec {
     }
 }
 
+impl Supervised {
+    fn reaped(&mut self, block: bool) {
+        if let Some((status, cpu_ns)) = reap(self.child.id(), block) {
+            self.status = Some(status);
+            self.usage = Some(Usage {
+                cpu_ns,
+                wall_ns: self.started.elapsed().as_nanos() as u64,
+            });
+        }
+    }
+}
+
 /// A child of the supervisor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct ChildId(usize);
@@ -139,7 +151,42 @@ struct Supervised {
     events: Arc<Mutex<Vec<EventRecord>>>,
     tail: Arc<Mutex<VecDeque<String>>>,
     status: Option<ExitStatus>,
+    /// What it cost, from `wait4` once it was reaped.
+    usage: Option<Usage>,
     killed: bool,
+}
+
+/// What an ended child cost: its CPU time (all its threads, user and system, as getrusage
+/// counts it) and its wall time from the spawn to its end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Usage {
+    pub cpu_ns: u64,
+    pub wall_ns: u64,
+}
+
+fn timeval_ns(t: libc::timeval) -> u64 {
+    (t.tv_sec.max(0) as u64) * 1_000_000_000 + (t.tv_usec.max(0) as u64) * 1_000
+}
+
+/// Reaps `pid` if it has ended (waits for it if `block`), with its resource usage: std's
+/// `Child::try_wait` would reap it without, and a reaped pid cannot be asked again.
+fn reap(pid: u32, block: bool) -> Option<(ExitStatus, u64)> {
+    let mut status = 0;
+    // SAFETY: a zeroed rusage is a valid value to be written into.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let flags = if block { 0 } else { libc::WNOHANG };
+    loop {
+        // SAFETY: wait4 on our own child, with valid out-pointers.
+        let r = unsafe { libc::wait4(pid as libc::pid_t, &mut status, flags, &mut ru) };
+        if r == pid as libc::pid_t {
+            let cpu = timeval_ns(ru.ru_utime) + timeval_ns(ru.ru_stime);
+            return Some((ExitStatus::from_raw(status), cpu));
+        }
+        if r == -1 && std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
+            continue;
+        }
+        return None;
+    }
 }
 
 /// What a child left once it ended.
@@ -156,6 +203,8 @@ pub struct Finished {
     pub stderr: Vec<u8>,
     pub stderr_tail: Vec<String>,
     pub events: Vec<EventRecord>,
+    /// Its CPU and wall time, if it was reaped here.
+    pub usage: Option<Usage>,
 }
 
 impl Finished {
@@ -328,6 +377,7 @@ impl Supervisor {
             events,
             tail,
             status: None,
+            usage: None,
             killed: false,
         });
         Ok(ChildId(self.children.len() - 1))
@@ -357,9 +407,15 @@ impl Supervisor {
     pub fn status(&mut self, id: ChildId) -> Option<ExitStatus> {
         let c = self.get_mut(id);
         if c.status.is_none() {
-            c.status = c.child.try_wait().ok().flatten();
+            c.reaped(false);
         }
         c.status
+    }
+
+    /// What the child cost, once it has ended (`None` while it runs).
+    pub fn usage(&mut self, id: ChildId) -> Option<Usage> {
+        self.status(id);
+        self.get(id).usage
     }
 
     pub fn alive(&mut self, id: ChildId) -> bool {
@@ -382,7 +438,7 @@ impl Supervisor {
             self.signal(id, libc::SIGKILL);
             let c = self.get_mut(id);
             c.killed = true;
-            c.status = c.child.wait().ok();
+            c.reaped(true);
         }
     }
 
@@ -464,6 +520,7 @@ impl Supervisor {
                 .map(|t| t.iter().cloned().collect())
                 .unwrap_or_default(),
             events: c.events.lock().map(|v| v.clone()).unwrap_or_default(),
+            usage: c.usage,
         }
     }
 
@@ -562,6 +619,32 @@ exit 3"#;
         drop(sup);
         // SAFETY: signal 0 only asks whether the pid exists (reaped: it does not).
         assert_ne!(unsafe { libc::kill(pid, 0) }, 0);
+    }
+
+    #[test]
+    fn an_ended_child_s_cpu_time_is_its_own_and_a_sleeper_s_is_near_none() {
+        let mut sup = Supervisor::new();
+        // A busy loop of the shell (some hundreds of ms of CPU), and a sleeper beside it.
+        let busy = sup
+            .spawn(ChildSpec::new(
+                "busy",
+                "/bin/sh",
+                ["-c", "i=0; while [ $i -lt 300000 ]; do i=$((i+1)); done"],
+            ))
+            .unwrap();
+        let sleeper = sup
+            .spawn(ChildSpec::new("sleeper", "/bin/sleep", ["0.3"]))
+            .unwrap();
+        assert!(sup.usage(busy).is_none() || !sup.alive(busy));
+        assert!(sup.wait_for(busy, Duration::from_secs(60)));
+        assert!(sup.wait_for(sleeper, Duration::from_secs(60)));
+        let (b, s) = (sup.usage(busy).unwrap(), sup.usage(sleeper).unwrap());
+        // The loop's CPU time is most of its life; the sleeper's a small part of its 0.3 s.
+        assert!(b.cpu_ns > 0 && b.cpu_ns <= b.wall_ns + 10_000_000, "{b:?}");
+        assert!(s.wall_ns >= 300_000_000, "{s:?}");
+        assert!(s.cpu_ns < s.wall_ns / 2, "{s:?}");
+        assert!(b.cpu_ns > s.cpu_ns, "{b:?} {s:?}");
+        assert_eq!(sup.finish(busy).usage, Some(b));
     }
 
     #[test]

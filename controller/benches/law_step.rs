@@ -14,7 +14,7 @@ fn law_steps(c: &mut Criterion) {
     }
     let omega = [params.hover_rotor_speed(); 4];
     for kind in LawKind::ALL {
-        let ctl = PaperController::new(
+        let mut ctl = PaperController::new(
             kind,
             &params,
             &ControllerConfig::default(),

@@ -24,6 +24,7 @@ use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 use hil_common::log_writer::{LogOptions, RowSink, spawn_for};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
+use hil_common::pacer::DEFAULT_SPIN_MARGIN_NS;
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::recording::Recording;
 use hil_common::report::{ProcessFigures, histogram_map};
@@ -33,7 +34,7 @@ use hil_common::shutdown::Shutdown;
 use hil_common::sync::SyncMode;
 use hil_common::timing::Timing;
 use hil_common::topics::Topics;
-use hil_common::waiting::{Waited, wait_for};
+use hil_common::waiting::{Schedule, Waited, wait_for_due};
 use thiserror::Error;
 
 use crate::Controller;
@@ -546,12 +547,22 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
         } else {
             self.opts.state_timeout
         };
+        // Triggered: the plant asks on its own grid (State k at its tick k·T, every `ratio`-th
+        // step), so a hybrid wait sleeps until just before the next asking State and polls from
+        // there. Lockstep's next State comes right after the answer: polling covers it.
+        let ratio = self.opts.timing.ratio.max(1);
+        let mut schedule = Schedule::new(self.opts.timing.period_ns());
+        // Plant ticks from the last State to the next asking one.
+        let mut next_request: Option<u64> = None;
         alloc_count::arm();
         loop {
             let (link, c, events) = (&self.link, &mut self.c, &mut self.events);
-            let got = wait_for(
+            let due = next_request.and_then(|ticks| schedule.due_ns(ticks));
+            let got = wait_for_due(
                 link,
                 self.opts.wait,
+                due,
+                DEFAULT_SPIN_MARGIN_NS,
                 timeout.as_nanos() as u64,
                 self.shutdown,
                 |s| c.admit(s, events),
@@ -583,6 +594,15 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             }
             let read_ns = monotonic_ns();
             self.heard_from_plant(&s, read_ns);
+            if !lockstep {
+                schedule.observe(
+                    s.session,
+                    s.publish_ns,
+                    read_ns,
+                    due.map(|d| (d, DEFAULT_SPIN_MARGIN_NS)),
+                );
+                next_request = Some(ratio - s.step % ratio);
+            }
             let fresh = window == 0 || read_ns.saturating_sub(s.publish_ns) <= window;
             if s.flags & flags::REQUEST != 0 && fresh {
                 // Answer first: the bookkeeping is off the plant's critical path.
