@@ -20,7 +20,9 @@
 //! let inbox: Inbox<State> = Inbox::open(&node, &topics.state(), &topics.state_event()).unwrap();
 //! ```
 
+use std::cell::Cell;
 use std::fmt::Debug;
+use std::mem::MaybeUninit;
 use std::time::Duration;
 
 use iceoryx2::config::Config;
@@ -491,8 +493,18 @@ fn open_event(
         })
 }
 
+/// A loaned sample, not yet written.
+type Loan<T> = iceoryx2::sample_mut_uninit::SampleMutUninit<ipc::Service, MaybeUninit<T>, ()>;
+
 /// A message the process publishes, and the event that wakes its readers.
+///
+/// It keeps the next sample loaned: [`Outbox::send`] writes into the sample loaned after the
+/// previous send, and loans the next one once this one is out. The loan (iceoryx2 reclaims the
+/// samples its readers released, and allocates: eclipse-iceoryx/iceoryx2#101) is then off the
+/// path from the moment the message exists to the moment its reader can take it.
 pub struct Outbox<T: Debug + ZeroCopySend + Copy + 'static> {
+    // Before the publisher: a loan is given back before its port goes.
+    ready: Cell<Option<Loan<T>>>,
     name: String,
     service: publish_subscribe::PortFactory<ipc::Service, T, ()>,
     publisher: Publisher<ipc::Service, T, ()>,
@@ -520,6 +532,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
             detail: format!("{e:?}"),
         })?;
         Ok(Self {
+            ready: Cell::new(None),
             name: topic.to_owned(),
             service,
             publisher,
@@ -528,13 +541,21 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
         })
     }
 
-    /// Loans a sample, writes `msg` into it in place and sends it; allocation-free.
+    /// Writes `msg` in place into the sample loaned beforehand (or loans one now) and sends it;
+    /// then loans the next. Allocation-free in our code.
     #[inline]
     pub fn send(&self, msg: T) -> Result<(), IpcError> {
-        let sample = crate::alloc_count::in_ipc(|| self.publisher.loan_uninit())
-            .map_err(|e| self.io("loan", e))?;
+        let sample = match self.ready.take() {
+            Some(sample) => sample,
+            None => crate::alloc_count::in_ipc(|| self.publisher.loan_uninit())
+                .map_err(|e| self.io("loan", e))?,
+        };
         let sample = sample.write_payload(msg);
         crate::alloc_count::in_ipc(|| sample.send()).map_err(|e| self.io("send", e))?;
+        // A loan refused now (every sample still held by slow readers) is not this message's
+        // failure: the next send loans again, and says so if it still cannot.
+        self.ready
+            .set(crate::alloc_count::in_ipc(|| self.publisher.loan_uninit()).ok());
         Ok(())
     }
 
