@@ -26,6 +26,10 @@ use crate::ipc::IpcOptions;
 use crate::messages::{RotorCommand, State, flags};
 use crate::topics::Topics;
 
+/// The version of both messages' layout: the `/v1` of their type names, and the version a Zenoh
+/// frame's header carries (a peer of another layout is refused, never read).
+pub const CONTRACT_VERSION: u32 = 1;
+
 /// Publishers a service admits: the process, a restarted one while the old is being cleaned,
 /// and room for a bridge or a test's rogue publisher.
 pub const MAX_PUBLISHERS: usize = 4;
@@ -323,6 +327,16 @@ mod tests {
         assert_tiles(&rotor_command_message());
         assert_eq!(state_message().size, 176);
         assert_eq!(rotor_command_message().size, 104);
+    }
+
+    #[test]
+    fn the_contract_version_is_the_one_the_type_names_carry() {
+        let v = format!("/v{CONTRACT_VERSION}");
+        // Safety: type_name only reads the names given by the derive.
+        unsafe {
+            assert!(<State as ZeroCopySend>::type_name().ends_with(&v));
+            assert!(<RotorCommand as ZeroCopySend>::type_name().ends_with(&v));
+        }
     }
 
     #[test]

@@ -29,3 +29,5 @@ pub mod sync;
 pub mod timing;
 pub mod topics;
 pub mod waiting;
+#[cfg(feature = "zenoh")]
+pub mod zenoh_link;

@@ -3,7 +3,9 @@
 //! loops are generic over [`Link`], so a benchmark swaps the transport and nothing else.
 //!
 //! The socket links send the bytes of the same `#[repr(C)]` messages: they copy them through the
-//! kernel twice, which is exactly what the comparison is about.
+//! kernel twice, which is exactly what the comparison is about. Across two hosts, where shared
+//! memory stops, the Zenoh link (`zenoh_link`, the cargo feature `zenoh`) carries the same bytes
+//! behind a small header.
 
 use std::cell::Cell;
 use std::fmt::Debug;
@@ -31,6 +33,14 @@ pub enum LinkError {
         endpoint: String,
         source: io::Error,
     },
+    /// Zenoh refused to open the session or a port, or to send.
+    #[error("zenoh: {what}: {detail}")]
+    Zenoh { what: &'static str, detail: String },
+    #[error(
+        "--transport zenoh: this `hil` was built without Zenoh; build it with `cargo build \
+         --release --features zenoh` (docs/two-hosts.md)"
+    )]
+    ZenohNotBuilt,
 }
 
 impl crate::ipc::ContractBreach for LinkError {
@@ -52,6 +62,75 @@ pub enum Transport {
     },
     /// Unix datagram sockets at these paths.
     Uds { plant: PathBuf, controller: PathBuf },
+    /// Zenoh in peer mode, between two hosts (or two processes over loopback).
+    Zenoh(ZenohEndpoints),
+}
+
+/// Where a Zenoh peer listens and what it connects to, e.g. `tcp/10.0.0.1:7447`.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct ZenohEndpoints {
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    /// Multicast scouting (off unless asked: the peers are named).
+    pub scouting: bool,
+    /// Zenoh's low-latency unicast transport (no QoS lanes, no batching); both peers must agree.
+    pub lowlatency: bool,
+}
+
+/// Where the plant listens and the controller connects when neither is told (one host).
+pub const ZENOH_DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+impl ZenohEndpoints {
+    /// The endpoints of `role` (`plant`, `controller`, `bridge`): as given, or, given none and no
+    /// scouting, the plant's (and the bridge's) side listens on loopback and the controller
+    /// connects to it.
+    pub fn for_role(&self, role: &str) -> ZenohEndpoints {
+        let mut e = self.clone();
+        if e.listen.is_empty() && e.connect.is_empty() && !e.scouting {
+            if role == "controller" {
+                e.connect.push(ZENOH_DEFAULT_ENDPOINT.into());
+            } else {
+                e.listen.push(ZENOH_DEFAULT_ENDPOINT.into());
+            }
+        }
+        e
+    }
+}
+
+/// A Zenoh endpoint as the options take it: `tcp/HOST:PORT` or `udp/HOST:PORT`, the host a name,
+/// an IPv4 address or a bracketed IPv6 one. Checked without Zenoh, so that every build refuses
+/// the same bad values.
+pub fn parse_zenoh_endpoint(s: &str) -> Result<String, String> {
+    let bad = |why: &str| {
+        Err(format!(
+            "`{s}` is not a Zenoh endpoint ({why}; e.g. tcp/10.0.0.1:7447)"
+        ))
+    };
+    let Some((proto, addr)) = s.split_once('/') else {
+        return bad("no `tcp/` or `udp/`");
+    };
+    if proto != "tcp" && proto != "udp" {
+        return bad("the protocol must be tcp or udp");
+    }
+    let Some((host, port)) = addr.rsplit_once(':') else {
+        return bad("no `:PORT`");
+    };
+    if port.parse::<u16>().is_err() {
+        return bad("the port must be 0 to 65535");
+    }
+    let host_ok = if let Some(inner) = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')) {
+        inner.parse::<std::net::Ipv6Addr>().is_ok()
+    } else {
+        !host.is_empty()
+            && host.len() <= 253
+            && host
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'.' || b == b'-')
+    };
+    if !host_ok {
+        return bad("the host must be a name, an IPv4 address or [IPv6]");
+    }
+    Ok(s.to_owned())
 }
 
 impl Transport {
@@ -60,6 +139,7 @@ impl Transport {
             Transport::Iceoryx2 => "iceoryx2",
             Transport::Udp { .. } => "udp",
             Transport::Uds { .. } => "uds",
+            Transport::Zenoh(_) => "zenoh",
         }
     }
 }
@@ -77,8 +157,14 @@ pub trait Link<Out, In> {
     /// heard a datagram from the peer (it probes for one on each call until then). Never
     /// takes a message: whatever the peer sent is still there for [`Link::receive`].
     fn peer_present(&self) -> bool;
-    /// `iceoryx2`, `udp` or `uds`.
+    /// `iceoryx2`, `udp`, `uds` or `zenoh`.
     fn transport(&self) -> &'static str;
+    /// Frames the link itself refused before they became messages (a wrong header or size: a
+    /// third process writing garbage on the key expression), since it opened. The loops count
+    /// them with their rejected samples.
+    fn refused(&self) -> u64 {
+        0
+    }
 }
 
 /// The messages as bytes on a socket. Both are `#[repr(C)]` with only 8-byte fields (two `u32`

@@ -86,6 +86,9 @@ pub enum BadSample {
     NotFinite(&'static str),
     #[error("the value `{0}` is out of range")]
     OutOfRange(&'static str),
+    /// Not a frame of this contract: another header, version or size (the Zenoh link).
+    #[error("not a frame of this contract (magic, version or size)")]
+    NotAFrame,
 }
 
 /// Beyond these a state is not a quadrotor any more (the same limits as a diverged flight).
