@@ -774,6 +774,8 @@ enum Kind {
     HumanDuration,
     /// A link URL.
     Link,
+    /// A Zenoh endpoint `tcp/HOST:PORT` or `udp/HOST:PORT`.
+    ZenohEndpoint,
     /// A file we read.
     InputFile,
     /// `paper`, `paper-step` or a waypoint file.
@@ -834,6 +836,7 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--mcap", "FILE.mcap") => OutputFile,
         ("--cmd-timeout" | "--state-timeout", "DURATION") => HumanDuration,
         ("--link", "URL") => Link,
+        ("--zenoh-listen" | "--zenoh-connect", "ENDPOINT") => ZenohEndpoint,
         ("--config", "FILE.toml") => InputFile,
         ("--reference", "paper|paper-step|FILE.csv") => Reference,
         ("--pilot", "FILE.csv|hover:ALT") => Pilot,
@@ -1022,6 +1025,22 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
             )],
         ]
         .concat(),
+        Kind::ZenohEndpoint => v(
+            "option: wrong type",
+            &[
+                "abc",
+                "",
+                "tcp",
+                "tcp/",
+                "quic/127.0.0.1:7447",
+                "tcp://127.0.0.1:7447",
+                "tcp/127.0.0.1",
+                "tcp/127.0.0.1:99999",
+                "tcp/:7447",
+                "tcp/[::1:7447",
+                "udp/a b:7447",
+            ],
+        ),
         Kind::InputFile => vec![
             p("option: no such path", fx.missing("c.toml")),
             p("option: no such path", fx.path("absent.toml")),

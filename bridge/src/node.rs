@@ -21,7 +21,7 @@ use hil_common::clock::monotonic_ns;
 use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
 use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::{IpcError, IpcOptions, join_domain};
-use hil_common::link::{IpcLink, Link, LinkError};
+use hil_common::link::{IpcLink, Link, LinkError, ZenohEndpoints};
 use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::WaitStrategy;
 use hil_common::shutdown::Shutdown;
@@ -49,6 +49,8 @@ const READ_BUF: usize = 4096;
 pub struct BridgeOptions {
     pub topics: Topics,
     pub ipc: IpcOptions,
+    /// Where the controller is: iceoryx2 on this host (`None`), or Zenoh (two hosts).
+    pub zenoh: Option<ZenohEndpoints>,
     /// `udp://HOST:PORT`, `udp-listen://HOST:PORT` or `serial:///dev/ttyX?baud=N`.
     pub link: String,
     pub bind: Option<SocketAddr>,
@@ -165,14 +167,41 @@ const EVENT_RING: usize = 1024;
 pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, BridgeError> {
     let wire = wire::open(&opts.link, opts.bind)?;
     tracing::info!("bridge: {} over {}", opts.protocol.name(), wire.describe());
-    let (_domain, node) = join_domain("bridge", &opts.topics.run_id.to_string(), &opts.ipc)?;
-    let (events, logger) = spawn_logger("bridge", EVENT_RING);
     let t = &opts.topics;
-    let link: IpcLink<StateMsg, RotorCommand> = IpcLink::open(
-        node,
-        (&t.state(), &t.state_event()),
-        (&t.rotor_cmd(), &t.rotor_cmd_event()),
-    )?;
+    match &opts.zenoh {
+        None => {
+            // `_domain` outlives the node (moved into the link, dropped in `run_on`).
+            let (_domain, node) =
+                join_domain("bridge", &opts.topics.run_id.to_string(), &opts.ipc)?;
+            let link: IpcLink<StateMsg, RotorCommand> = IpcLink::open(
+                node,
+                (&t.state(), &t.state_event()),
+                (&t.rotor_cmd(), &t.rotor_cmd_event()),
+            )?;
+            run_on(link, wire, opts, shutdown)
+        }
+        #[cfg(feature = "zenoh")]
+        Some(ends) => {
+            let link = hil_common::zenoh_link::ZenohLink::<StateMsg, RotorCommand>::open(
+                &ends.for_role("bridge"),
+                &t.state(),
+                &t.rotor_cmd(),
+            )?;
+            run_on(link, wire, opts, shutdown)
+        }
+        #[cfg(not(feature = "zenoh"))]
+        Some(_) => Err(LinkError::ZenohNotBuilt.into()),
+    }
+}
+
+/// The bridge on one link to the controller.
+fn run_on<L: Link<StateMsg, RotorCommand>>(
+    link: L,
+    wire: Box<dyn Wire>,
+    opts: &BridgeOptions,
+    shutdown: &Shutdown,
+) -> Result<BridgeReport, BridgeError> {
+    let (events, logger) = spawn_logger("bridge", EVENT_RING);
     let mut b = Bridge {
         opts,
         shutdown,

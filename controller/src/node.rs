@@ -23,7 +23,7 @@ use hil_common::histogram::LatencyHistogram;
 use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 use hil_common::log_writer::{LogOptions, RowSink, spawn_for};
-use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
+use hil_common::messages::{BadSample, RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::recording::Recording;
 use hil_common::report::{ProcessFigures, histogram_map};
@@ -117,6 +117,8 @@ const LOG_RING_ROWS: usize = 60_000;
 #[derive(Debug, Default)]
 struct Counters {
     rejected: u64,
+    /// The link's refused frames already told as events.
+    refused_frames: u64,
     stale: u64,
     dropped: u64,
     plant_session: u64,
@@ -226,6 +228,18 @@ pub fn run<C: Controller>(
             opts,
             shutdown,
         ),
+        #[cfg(feature = "zenoh")]
+        Transport::Zenoh(ends) => {
+            let t = &opts.topics;
+            let link = hil_common::zenoh_link::ZenohLink::open(
+                &ends.for_role("controller"),
+                &t.rotor_cmd(),
+                &t.state(),
+            )?;
+            run_on(link, ctl, opts, shutdown)
+        }
+        #[cfg(not(feature = "zenoh"))]
+        Transport::Zenoh(_) => Err(LinkError::ZenohNotBuilt.into()),
     }
 }
 
@@ -316,7 +330,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         lost_timeout_ns: opts.state_timeout.as_nanos() as u64,
         peer_lost: Some(lp.lost_count),
         events,
-        rejected_samples: lp.c.rejected,
+        rejected_samples: lp.c.rejected + lp.link.refused(),
         dropped_samples: lp.c.dropped,
         failsafe_entries: None,
         failsafe_exits: None,
@@ -494,6 +508,21 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
         Ok(())
     }
 
+    /// Frames the link refused since the last look (garbage on the key expression): told as
+    /// one event, counted with the rejected samples.
+    #[inline]
+    fn frames_refused(&mut self) {
+        let refused = self.link.refused();
+        if refused > self.c.refused_frames {
+            self.c.refused_frames = refused;
+            self.events.emit(LoopEvent::Rejected {
+                what: "frame",
+                why: BadSample::NotAFrame,
+                total: self.c.rejected + refused,
+            });
+        }
+    }
+
     /// Every [`STATUS_EVERY_NS`]: the loop's figures so far, for whoever watches the events.
     #[inline]
     fn status(&mut self, now: u64, overruns: u64) {
@@ -501,6 +530,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             return;
         }
         self.next_status_ns = now + STATUS_EVERY_NS;
+        self.frames_refused();
         self.events.emit(LoopEvent::Status(Status {
             sim_time: self.last_sim_time,
             steps: self.seq,
@@ -508,7 +538,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             late: self.states.late(),
             longest_gap_ns: self.states.longest_gap(now),
             stale: self.c.stale,
-            rejected: self.c.rejected,
+            rejected: self.c.rejected + self.link.refused(),
             failsafe: self.lost,
             failsafe_entries: self.lost_count,
             commands_applied: 0,

@@ -25,7 +25,7 @@ use hil_common::ipc::{IpcError, IpcOptions, join_domain};
 use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
 pub use hil_common::log_writer::LogOptions;
 use hil_common::log_writer::{RowSink, spawn_for};
-use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
+use hil_common::messages::{BadSample, RotorCommand, State as StateMsg, flags, new_session};
 use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_common::recording::Recording;
 use hil_common::reference::{RefSample, Reference};
@@ -169,6 +169,8 @@ const ARMING_REPUBLISH: Duration = Duration::from_millis(10);
 #[derive(Debug, Default)]
 struct Counters {
     rejected: u64,
+    /// The link's refused frames already told as events.
+    refused_frames: u64,
     stale: u64,
     dropped: u64,
     failsafe_entries: u64,
@@ -313,6 +315,18 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
             opts,
             shutdown,
         ),
+        #[cfg(feature = "zenoh")]
+        Transport::Zenoh(ends) => {
+            let t = &opts.topics;
+            let link = hil_common::zenoh_link::ZenohLink::open(
+                &ends.for_role("plant"),
+                &t.state(),
+                &t.rotor_cmd(),
+            )?;
+            run_on(link, opts, shutdown)
+        }
+        #[cfg(not(feature = "zenoh"))]
+        Transport::Zenoh(_) => Err(LinkError::ZenohNotBuilt.into()),
     }
 }
 
@@ -426,7 +440,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         lost_timeout_ns: opts.cmd_timeout.as_nanos() as u64,
         peer_lost: None,
         events,
-        rejected_samples: lp.c.rejected,
+        rejected_samples: lp.c.rejected + lp.link.refused(),
         dropped_samples: lp.c.dropped,
         failsafe_entries: Some(lp.c.failsafe_entries),
         failsafe_exits: Some(lp.c.failsafe_exits),
@@ -567,6 +581,21 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         }
     }
 
+    /// Frames the link refused since the last look (garbage on the key expression): told as
+    /// one event, counted with the rejected samples.
+    #[inline]
+    fn frames_refused(&mut self) {
+        let refused = self.link.refused();
+        if refused > self.c.refused_frames {
+            self.c.refused_frames = refused;
+            self.events.emit(LoopEvent::Rejected {
+                what: "frame",
+                why: BadSample::NotAFrame,
+                total: self.c.rejected + refused,
+            });
+        }
+    }
+
     /// Every [`STATUS_EVERY_NS`]: the loop's figures so far, for whoever watches the events.
     #[inline]
     fn status(&mut self, now: u64, overruns: u64) {
@@ -574,6 +603,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             return;
         }
         self.next_status_ns = now + STATUS_EVERY_NS;
+        self.frames_refused();
         let x = self.plant.state();
         self.events.emit(LoopEvent::Status(Status {
             sim_time: self.plant.time(),
@@ -582,7 +612,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             late: self.commands.late(),
             longest_gap_ns: self.commands.longest_gap(now),
             stale: self.c.stale,
-            rejected: self.c.rejected,
+            rejected: self.c.rejected + self.link.refused(),
             failsafe: self.failsafe,
             failsafe_entries: self.c.failsafe_entries,
             commands_applied: self.c.applied,

@@ -17,7 +17,9 @@ use hil_common::sync::SyncMode;
 use hil_plant::node::LogOptions;
 
 use super::flight_args::FlightArgs;
-use super::process_args::{DomainArgs, EventsArgs, LoopArgs, RecordArgs, RtArgs, recording_meta};
+use super::process_args::{
+    BridgeTransportArgs, DomainArgs, EventsArgs, LoopArgs, RecordArgs, RtArgs, recording_meta,
+};
 use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -91,13 +93,17 @@ pub struct WireArgs {
 #[command(after_help = "Examples:\n  \
     hil bridge --link udp://127.0.0.1:14560 --sync lockstep     # a MAVLink simulator listening there\n  \
     hil bridge --link serial:///dev/ttyACM0?baud=921600\n  \
-    hil bridge --link udp://127.0.0.1:9002 --protocol ardupilot-json")]
+    hil bridge --link udp://127.0.0.1:9002 --protocol ardupilot-json\n  \
+    hil bridge --link udp://127.0.0.1:14560 --transport zenoh --zenoh-listen tcp/0.0.0.0:7447   # controller on another host")]
 pub struct BridgeArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
     #[command(flatten)]
     pub domain: DomainArgs,
-    // The bridge speaks its own wire (`--link`), so it has no `--transport`.
+    // The bridge speaks its own wire (`--link`); `--transport` is only the controller's side:
+    // iceoryx2, or Zenoh to a controller on another host (no socket baselines).
+    #[command(flatten)]
+    pub carrier: BridgeTransportArgs,
     #[command(flatten)]
     pub pace: LoopArgs,
     #[command(flatten)]
@@ -140,6 +146,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
     let opts = BridgeOptions {
         topics: args.domain.topics(),
         ipc: args.domain.ipc(),
+        zenoh: args.carrier.zenoh()?,
         link: args.wire.link.clone(),
         bind: args.wire.bind,
         protocol: args.wire.protocol.codec(),

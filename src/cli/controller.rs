@@ -25,7 +25,10 @@ use crate::sim::Course;
     hil controller --sync lockstep               # shell 2\n  \
     hil controller --law fl --sync triggered --wait spin --cpu 1 --json\n  \
     hil controller --sync lockstep --out seen.csv   # what the controller saw and sent\n  \
-    hil controller --mcap seen.mcap --foxglove 127.0.0.1:8766")]
+    hil controller --mcap seen.mcap --foxglove 127.0.0.1:8766\n\
+    Two hosts (a build with --features zenoh; docs/two-hosts.md):\n  \
+    hil plant --transport zenoh --zenoh-listen tcp/0.0.0.0:7447 --sync free          # host A\n  \
+    hil controller --transport zenoh --zenoh-connect tcp/10.0.0.1:7447 --sync free  # host B")]
 pub struct ControllerArgs {
     /// Control law.
     #[arg(long, value_enum, default_value = "lqr")]
@@ -84,7 +87,7 @@ impl ControllerProcessArgs {
         Ok(ControllerNodeOptions {
             topics: self.run.topics(),
             ipc: self.run.ipc(),
-            transport: self.run.transport(),
+            transport: self.run.transport()?,
             sync: self.run.pace.sync.into(),
             wait,
             rt: self.rt.request(

@@ -29,7 +29,10 @@ pub enum FailsafeArg {
     hil plant --sync lockstep --out run.csv      # shell 1\n  \
     hil controller --sync lockstep               # shell 2\n  \
     hil plant --law fl --cpu 0 --cmd-timeout 0.005 --failsafe zero --json\n  \
-    hil plant --mcap flight.mcap --foxglove      # record for Foxglove and PlotJuggler, and serve it live")]
+    hil plant --mcap flight.mcap --foxglove      # record for Foxglove and PlotJuggler, and serve it live\n\
+    Two hosts (a build with --features zenoh; docs/two-hosts.md):\n  \
+    hil plant --transport zenoh --zenoh-listen tcp/0.0.0.0:7447 --sync free          # host A\n  \
+    hil controller --transport zenoh --zenoh-connect tcp/10.0.0.1:7447 --sync free  # host B")]
 pub struct PlantArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -87,7 +90,7 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
     Ok(PlantNodeOptions {
         topics: args.run.topics(),
         ipc: args.run.ipc(),
-        transport: args.run.transport(),
+        transport: args.run.transport()?,
         sync,
         realtime: args.realtime,
         wait,

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use clap::{Args, ValueEnum};
 use hil_common::ipc::{DEFAULT_PREFIX, IpcOptions};
-use hil_common::link::Transport;
+use hil_common::link::{Transport, ZenohEndpoints, parse_zenoh_endpoint};
 use hil_common::pacer::WaitStrategy;
 use hil_common::rt::RtRequest;
 use hil_common::sync::SyncMode;
@@ -61,6 +61,56 @@ pub enum TransportArg {
     Udp,
     /// Unix datagram sockets (a baseline for `hil bench`).
     Uds,
+    /// Zenoh in peer mode: the plant and the controller on two hosts (a build with the cargo
+    /// feature `zenoh`; docs/two-hosts.md).
+    Zenoh,
+}
+
+/// What carries the bridge's messages to the controller: shared memory on one host, or Zenoh
+/// (the controller on another host). The bridge's own wire is `--link`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BridgeTransportArg {
+    /// iceoryx2 shared memory, zero-copy.
+    Iceoryx2,
+    /// Zenoh in peer mode (a build with the cargo feature `zenoh`).
+    Zenoh,
+}
+
+/// The bridge's side of the controller: `--transport iceoryx2|zenoh` and Zenoh's endpoints.
+#[derive(Debug, Clone, Args)]
+pub struct BridgeTransportArgs {
+    /// What carries State and RotorCommand to the controller (the bridge's own wire is --link).
+    #[arg(long, value_enum, default_value = "iceoryx2")]
+    pub transport: BridgeTransportArg,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+impl BridgeTransportArgs {
+    /// Zenoh's endpoints, or `None` for iceoryx2; refused (exit code 2) if not built.
+    pub fn zenoh(&self) -> Result<Option<ZenohEndpoints>, super::Failure> {
+        match self.transport {
+            BridgeTransportArg::Iceoryx2 => Ok(None),
+            BridgeTransportArg::Zenoh => {
+                refuse_unbuilt_zenoh(TransportArg::Zenoh)?;
+                Ok(Some(self.zenoh.endpoints()))
+            }
+        }
+    }
+}
+
+/// Whether this binary has the Zenoh link (the cargo feature `zenoh`).
+pub const ZENOH_BUILT: bool = cfg!(feature = "zenoh");
+
+/// `--transport zenoh` in a build without the feature: a clear refusal, exit code 2.
+pub fn refuse_unbuilt_zenoh(t: TransportArg) -> Result<(), super::Failure> {
+    if t == TransportArg::Zenoh && !ZENOH_BUILT {
+        return Err(super::input(anyhow::anyhow!(
+            "--transport zenoh: this `hil` was built without Zenoh (the cargo feature `zenoh`); \
+             build it with `cargo build --release --features zenoh` (docs/two-hosts.md)"
+        )));
+    }
+    Ok(())
 }
 
 fn run_id(s: &str) -> Result<RunId, String> {
@@ -209,6 +259,50 @@ pub struct TransportArgs {
     /// `--transport uds`: the folder of the two socket files (default: the temp folder).
     #[arg(long, value_name = "DIR", value_parser = super::existing_dir)]
     pub uds_dir: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// Where a Zenoh peer listens and what it connects to (`--transport zenoh`).
+#[derive(Debug, Clone, Args)]
+pub struct ZenohArgs {
+    /// `--transport zenoh`: listen here, e.g. `tcp/0.0.0.0:7447` (repeat, or comma-separated).
+    /// With neither this nor --zenoh-connect: the plant listens on tcp/127.0.0.1:7447 and the
+    /// controller connects to it.
+    #[arg(long, value_name = "ENDPOINT", value_delimiter = ',', value_parser = parse_zenoh_endpoint)]
+    pub zenoh_listen: Vec<String>,
+    /// `--transport zenoh`: connect to the peer there, e.g. `tcp/10.0.0.1:7447`.
+    #[arg(long, value_name = "ENDPOINT", value_delimiter = ',', value_parser = parse_zenoh_endpoint)]
+    pub zenoh_connect: Vec<String>,
+    /// `--transport zenoh`: find peers by multicast scouting too (off: only the named ones).
+    #[arg(long)]
+    pub zenoh_scouting: bool,
+    /// `--transport zenoh`: Zenoh's low-latency transport (no QoS lanes); both sides must say it.
+    #[arg(long)]
+    pub zenoh_lowlatency: bool,
+}
+
+impl ZenohArgs {
+    pub fn endpoints(&self) -> ZenohEndpoints {
+        ZenohEndpoints {
+            listen: self.zenoh_listen.clone(),
+            connect: self.zenoh_connect.clone(),
+            scouting: self.zenoh_scouting,
+            lowlatency: self.zenoh_lowlatency,
+        }
+    }
+
+    /// The options but the endpoints, for a supervisor that gives each process its own.
+    pub fn flags(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if self.zenoh_scouting {
+            v.push("--zenoh-scouting".into());
+        }
+        if self.zenoh_lowlatency {
+            v.push("--zenoh-lowlatency".into());
+        }
+        v
+    }
 }
 
 impl TransportArgs {
@@ -230,6 +324,7 @@ impl TransportArgs {
                     controller: dir.join(format!("hil-{run_id}-controller.sock")),
                 }
             }
+            TransportArg::Zenoh => Transport::Zenoh(self.zenoh.endpoints()),
         }
     }
 
@@ -244,6 +339,9 @@ impl TransportArgs {
         if let Some(dir) = &self.uds_dir {
             v.extend(["--uds-dir".into(), dir.display().to_string()]);
         }
+        // The endpoints are each process's own (one listens, the other connects): a supervisor
+        // adds them per process.
+        v.extend(self.zenoh.flags());
         v
     }
 }
@@ -268,8 +366,10 @@ impl RunArgs {
     pub fn ipc(&self) -> IpcOptions {
         self.domain.ipc()
     }
-    pub fn transport(&self) -> Transport {
-        self.carrier.transport(&self.domain.run_id)
+    /// The transport, refused (exit code 2) if this build cannot carry it.
+    pub fn transport(&self) -> Result<Transport, super::Failure> {
+        refuse_unbuilt_zenoh(self.carrier.transport)?;
+        Ok(self.carrier.transport(&self.domain.run_id))
     }
 
     /// The same options as arguments, for a supervisor to pass on.

@@ -31,7 +31,8 @@ use super::{Failure, input, runtime};
     hil run --sync lockstep --wait spin --cpus 0,1 --out run.csv\n  \
     hil run --law fl --sync triggered --plot fl.png --json\n  \
     hil run --sync lockstep --controller-cmd \"target/venv/bin/python examples/python/lqr.py\"\n  \
-    hil run --mcap flight.mcap --foxglove            # record it for Foxglove and PlotJuggler, and watch it live")]
+    hil run --mcap flight.mcap --foxglove            # record it for Foxglove and PlotJuggler, and watch it live\n  \
+    hil run --sync lockstep --transport zenoh        # both over Zenoh on loopback (--features zenoh)")]
 pub struct RunCmdArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -203,6 +204,23 @@ fn common_args(a: &RunCmdArgs) -> Vec<String> {
     v
 }
 
+/// One host, two Zenoh peers: the plant listens (`--zenoh-listen`, default
+/// tcp/127.0.0.1:7447), the controller connects (`--zenoh-connect`, default: where the plant
+/// listens).
+fn zenoh_pair(z: &super::process_args::ZenohArgs) -> (Vec<String>, Vec<String>) {
+    let listen = if z.zenoh_listen.is_empty() {
+        vec![hil_common::link::ZENOH_DEFAULT_ENDPOINT.to_owned()]
+    } else {
+        z.zenoh_listen.clone()
+    };
+    let connect = if z.zenoh_connect.is_empty() {
+        listen.clone()
+    } else {
+        z.zenoh_connect.clone()
+    };
+    (listen, connect)
+}
+
 /// The law's name, or `external` for a controller program of the user's.
 fn law_label(a: &RunCmdArgs) -> &'static str {
     if a.controller_cmd.is_some() {
@@ -245,6 +263,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
              leave --transport at iceoryx2"
         )));
     }
+    super::process_args::refuse_unbuilt_zenoh(args.run.carrier.transport)?;
     refuse_unusable(&args.record)?;
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
 
@@ -257,6 +276,11 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     if let Some((p, c)) = args.cpus {
         plant_args.extend(["--cpu".into(), p.to_string()]);
         ctl_args.extend(["--cpu".into(), c.to_string()]);
+    }
+    if args.run.carrier.transport == super::process_args::TransportArg::Zenoh {
+        let (listen, connect) = zenoh_pair(&args.run.carrier.zenoh);
+        plant_args.extend(["--zenoh-listen".into(), listen.join(",")]);
+        ctl_args.extend(["--zenoh-connect".into(), connect.join(",")]);
     }
     if args.realtime {
         plant_args.push("--realtime".into());
