@@ -13,6 +13,7 @@ pub mod case;
 pub mod floor;
 pub mod hgrm;
 pub mod machine;
+pub mod netns;
 pub mod percentile_plot;
 pub mod report;
 pub mod runner;

@@ -214,21 +214,56 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
     }
     let fifo = fifo(opts, case);
     let port = opts.udp_base_port.saturating_add((2 * index) as u16);
+    // `zenoh-netns`: Zenoh between two network namespaces (two hosts on one machine, root).
+    let hosts = match case.transport.as_str() {
+        "zenoh-netns" => Some(crate::netns::HostPair::new().map_err(|e| BenchError::Case {
+            case: case.name(),
+            role: "namespaces".into(),
+            message: e.to_string(),
+        })?),
+        _ => None,
+    };
+    let transport = case
+        .transport
+        .strip_suffix("-netns")
+        .unwrap_or(&case.transport);
     let mut common = common_args(opts, case);
     common.extend(domain_args(opts, index));
     common.extend([
         "--transport".into(),
-        case.transport.clone(),
+        transport.into(),
         "--udp-port".into(),
         port.to_string(),
     ]);
     let rt = rt_args(opts, fifo);
+    // Zenoh: the plant listens, the controller connects (each on its host's address).
+    let zenoh_at = format!(
+        "tcp/{}:{port}",
+        hosts.as_ref().map_or("127.0.0.1", |h| h.a.addr.as_str())
+    );
     let command = |role: &str, cpu: usize| {
         let mut args = vec![role.to_owned()];
         args.extend(common.iter().cloned());
         args.extend(rt.iter().cloned());
         args.extend(["--cpu".into(), cpu.to_string()]);
-        ChildSpec::new(role, &opts.exe, args)
+        if transport == "zenoh" {
+            let side = if role == "plant" {
+                "--zenoh-listen"
+            } else {
+                "--zenoh-connect"
+            };
+            args.extend([side.into(), zenoh_at.clone()]);
+        }
+        match &hosts {
+            Some(h) => {
+                let host = if role == "plant" { &h.a } else { &h.b };
+                let root = opts.ipc.root.as_deref().unwrap_or("/tmp/iceoryx2");
+                let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+                let (program, wrapped) = host.command(root, &opts.exe.to_string_lossy(), &argv);
+                ChildSpec::new(role, program, wrapped)
+            }
+            None => ChildSpec::new(role, &opts.exe, args),
+        }
     };
     let mut sup = Supervisor::new();
     let plant = spawn(&mut sup, command("plant", opts.cpus.0))?;

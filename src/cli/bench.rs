@@ -44,8 +44,9 @@ pub struct BenchArgs {
     /// Wait strategies to measure.
     #[arg(long, value_delimiter = ',', default_values_t = WAITS.map(String::from), value_parser = one_of(&WAITS))]
     pub waits: Vec<String>,
-    /// Socket baselines of the first law (`none` for none).
-    #[arg(long, value_delimiter = ',', default_values_t = BASELINES.map(String::from), value_parser = one_of(&["udp", "uds", "none"]))]
+    /// Baselines of the first law (`none` for none): `udp`, `uds`, `zenoh` (loopback, a build
+    /// with --features zenoh), `zenoh-netns` (Zenoh between two network namespaces, root).
+    #[arg(long, value_delimiter = ',', default_values_t = BASELINES.map(String::from), value_parser = one_of(&["udp", "uds", "zenoh", "zenoh-netns", "none"]))]
     pub baselines: Vec<String>,
     /// Add the bridge rows: for the first law and each wait, `LAW/lockstep/WAIT/bridge`, the
     /// plant replaced by `hil bridge` + `hil vehicle` with MAVLink over UDP on 127.0.0.1
@@ -140,6 +141,23 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         .filter(|b| *b != "none")
         .cloned()
         .collect();
+    if baselines.iter().any(|b| b.starts_with("zenoh")) {
+        super::process_args::refuse_unbuilt_zenoh(super::process_args::TransportArg::Zenoh)
+            .map_err(|_| {
+                input(anyhow!(
+                    "--baselines zenoh: this `hil` was built without Zenoh (the cargo feature \
+                     `zenoh`); build it with `cargo build --release --features zenoh`"
+                ))
+            })?;
+    }
+    if baselines.iter().any(|b| b == "zenoh-netns") {
+        // Safety: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } != 0 {
+            return Err(input(anyhow!(
+                "--baselines zenoh-netns: two network namespaces need root; run as root"
+            )));
+        }
+    }
     let mut cases = matrix(&args.laws, &args.syncs, &args.waits, &baselines);
     let programs: Vec<ExternalCmd> = args
         .controller_cmd
