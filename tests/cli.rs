@@ -403,7 +403,8 @@ fn the_bridge_and_the_vehicle_refuse_the_options_they_do_not_use() {
         "--peer-timeout",
         "0.2",
     ];
-    // The bridge speaks its own wire: no transport of the plant's.
+    // The bridge speaks its own wire: none of the plant's socket baselines (its `--transport`
+    // is iceoryx2 or Zenoh, to the controller).
     for extra in [
         &["--transport", "udp"][..],
         &["--udp-port", "1"],
