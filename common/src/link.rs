@@ -73,7 +73,7 @@ pub struct ZenohEndpoints {
     pub connect: Vec<String>,
     /// Multicast scouting (off unless asked: the peers are named).
     pub scouting: bool,
-    /// Zenoh's low-latency unicast transport (no QoS lanes, no batching); both peers must agree.
+    /// Zenoh's low-latency unicast transport (no QoS lanes, no batching), for both peers.
     pub lowlatency: bool,
 }
 

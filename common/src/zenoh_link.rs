@@ -155,7 +155,7 @@ pub fn config(ends: &ZenohEndpoints) -> Result<zenoh::Config, LinkError> {
     set("scouting/multicast/enabled", scouting)?;
     set("scouting/gossip/enabled", scouting)?;
     if ends.lowlatency {
-        // The low-latency transport has no QoS lanes: both must be set, on both peers.
+        // The low-latency transport has no QoS lanes: both keys go together.
         set("transport/unicast/lowlatency", "true")?;
         set("transport/unicast/qos/enabled", "false")?;
     }
@@ -229,10 +229,10 @@ impl<Out: Wire, In: Wire + Send + 'static> ZenohLink<Out, In> {
             .wait()
             .map_err(zerr("declaring the matching listener"))?;
         // A peer already there may have matched before the listener was declared.
-        if let Ok(status) = publisher.matching_status().wait() {
-            if status.matching() {
-                shared.matching.store(true, Ordering::Release);
-            }
+        if let Ok(status) = publisher.matching_status().wait()
+            && status.matching()
+        {
+            shared.matching.store(true, Ordering::Release);
         }
         Ok(Self {
             publisher,

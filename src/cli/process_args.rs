@@ -277,7 +277,7 @@ pub struct ZenohArgs {
     /// `--transport zenoh`: find peers by multicast scouting too (off: only the named ones).
     #[arg(long)]
     pub zenoh_scouting: bool,
-    /// `--transport zenoh`: Zenoh's low-latency transport (no QoS lanes); both sides must say it.
+    /// `--transport zenoh`: Zenoh's low-latency transport (no QoS lanes); give it to both sides.
     #[arg(long)]
     pub zenoh_lowlatency: bool,
 }
