@@ -8,10 +8,6 @@
 //! Every test has its own namespaces, addresses, ports and iceoryx2 domain, so they run in
 //! parallel.
 
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::time::Duration;
-
 mod common;
 use common::*;
 
@@ -29,6 +25,10 @@ fn transport_zenoh_in_a_build_without_the_feature_is_refused_naming_the_build() 
 
 #[cfg(feature = "zenoh")]
 mod with_zenoh {
+    use std::path::Path;
+    use std::process::{Child, Command, Stdio};
+    use std::time::Duration;
+
     use super::*;
     use hil_bench::netns::{Host, HostPair};
     use zenoh::Wait;
@@ -368,5 +368,82 @@ mod with_zenoh {
         assert_eq!(plant["failsafe_exits"], 1, "{plant}");
         assert_eq!(ev.count("failsafe_left"), 1, "{}", ev.dump());
         assert_eq!(plant["ended"], "completed", "{plant}");
+    }
+
+    /// `hil vehicle` and `hil bridge` on one host (MAVLink over UDP between them), the
+    /// controller on `ctl_host`, in lockstep; the bridge's controller side over iceoryx2, or
+    /// Zenoh to `zenoh`. The bridge's report and the vehicle's log.
+    fn bridge_rig(
+        d: &Domain,
+        log: &Path,
+        a: Option<&Host>,
+        b: Option<&Host>,
+        zenoh: Option<&str>,
+    ) -> (serde_json::Value, Vec<u8>) {
+        let port = free_port().to_string();
+        let flight = ["--sync", "lockstep", "--duration", "3", "--json"];
+        let listen = format!("udp-listen://127.0.0.1:{port}");
+        let to = format!("udp://127.0.0.1:{port}");
+        let mut v = flight.to_vec();
+        v.extend(["--link", &listen, "--out", log.to_str().unwrap()]);
+        let mut br = flight.to_vec();
+        br.extend(["--link", &to, "--cmd-timeout", "5s"]);
+        let mut c = flight.to_vec();
+        if let Some(at) = zenoh {
+            br.extend(["--transport", "zenoh", "--zenoh-listen", at]);
+            c.extend(["--transport", "zenoh", "--zenoh-connect", at]);
+        }
+        let on = |h: Option<&Host>, sub: &str, args: &[&str]| match h {
+            Some(h) => spawn_on(h, d, sub, args),
+            None => d.spawn(sub, args),
+        };
+        // The vehicle speaks no iceoryx2: it takes none of the domain's options.
+        let vehicle = match a {
+            Some(h) => {
+                let root = d.root_path().display().to_string();
+                let mut argv = vec!["vehicle"];
+                argv.extend(&v);
+                let (program, wrapped) = h.command(&root, HIL, &argv);
+                Command::new(program)
+                    .args(wrapped)
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            }
+            None => d.spawn("vehicle", &v),
+        };
+        let bridge = on(a, "bridge", &br);
+        let ctl = on(b, "controller", &c);
+        let vv = json_of(&vehicle.wait_with_output().unwrap(), "hil vehicle");
+        let bv = json_of(&bridge.wait_with_output().unwrap(), "hil bridge");
+        let cv = json_of(&ctl.wait_with_output().unwrap(), "hil controller");
+        assert_eq!(vv["ended"], "completed", "{vv}");
+        assert_eq!(cv["processes"]["controller"]["steps"], 3001, "{cv}");
+        (bv, std::fs::read(log).unwrap())
+    }
+
+    #[test]
+    fn the_bridge_over_zenoh_flies_with_a_controller_on_another_host_as_over_iceoryx2() {
+        let pair = hosts();
+        let dir = tempfile::tempdir().unwrap();
+        let at = format!("tcp/{}:7447", pair.a.addr);
+        let (d1, d2) = (Domain::new(), Domain::new());
+        let (zb, zlog) = bridge_rig(
+            &d1,
+            &dir.path().join("zenoh.csv"),
+            Some(&pair.a),
+            Some(&pair.b),
+            Some(&at),
+        );
+        let (_, ilog) = bridge_rig(&d2, &dir.path().join("iceoryx2.csv"), None, None, None);
+        assert_eq!(zb["states"], 3001, "{zb}");
+        assert_eq!(zb["commands"], 3001, "{zb}");
+        assert_eq!(zb["failsafe_entries"], 0, "{zb}");
+        assert!(zlog.len() > 1000);
+        assert!(
+            zlog == ilog,
+            "the vehicle's log differs between the bridge over Zenoh and over iceoryx2"
+        );
     }
 }
