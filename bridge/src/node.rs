@@ -186,6 +186,7 @@ pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, Br
                 &ends.for_role("bridge"),
                 &t.state(),
                 &t.rotor_cmd(),
+                opts.sync == SyncMode::Lockstep,
             )?;
             run_on(link, wire, opts, shutdown)
         }

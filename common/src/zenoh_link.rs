@@ -23,7 +23,7 @@
 //!
 //! let ends = ZenohEndpoints { listen: vec!["tcp/0.0.0.0:7447".into()], ..Default::default() };
 //! let plant: ZenohLink<State, RotorCommand> =
-//!     ZenohLink::open(&ends, "hil/demo/state", "hil/demo/rotor_cmd").unwrap();
+//!     ZenohLink::open(&ends, "hil/demo/state", "hil/demo/rotor_cmd", false).unwrap();
 //! while !plant.peer_present() {
 //!     std::thread::sleep(std::time::Duration::from_millis(2));
 //! }
@@ -164,8 +164,15 @@ pub fn config(ends: &ZenohEndpoints) -> Result<zenoh::Config, LinkError> {
 
 impl<Out: Wire, In: Wire + Send + 'static> ZenohLink<Out, In> {
     /// Opens a peer session on `ends`, subscribes to `inbox` first (once the peer matches our
-    /// publisher, we already listen to it), then declares the publisher on `out`.
-    pub fn open(ends: &ZenohEndpoints, out: &str, inbox: &str) -> Result<Self, LinkError> {
+    /// publisher, we already listen to it), then declares the publisher on `out`. `lossless`
+    /// (lockstep): a message that cannot leave at once is waited for, not dropped; lockstep has
+    /// one message in flight, and a dropped one would stall the rig until the peer's timeout.
+    pub fn open(
+        ends: &ZenohEndpoints,
+        out: &str,
+        inbox: &str,
+        lossless: bool,
+    ) -> Result<Self, LinkError> {
         // Safety: eventfd takes no pointers; a valid descriptor is owned from here on.
         let fd = unsafe { libc::eventfd(0, libc::EFD_NONBLOCK | libc::EFD_CLOEXEC) };
         if fd < 0 {
@@ -214,9 +221,15 @@ impl<Out: Wire, In: Wire + Send + 'static> ZenohLink<Out, In> {
             .map_err(zerr("declaring the subscriber"))?;
         let publisher = session
             .declare_publisher(out.to_owned())
-            // A message that cannot leave at once is dropped, not waited for: the next one is
-            // newer (free), or the peer's timeout tells (lockstep).
-            .congestion_control(CongestionControl::Drop)
+            // Free and triggered: a message that cannot leave at once is dropped, not waited
+            // for (the next one is newer, and a loop never blocks on a link that is down).
+            // Lockstep: every one must arrive (seen here: one State in a few thousand dropped
+            // under load, and the plant waited for its answer until its timeout).
+            .congestion_control(if lossless {
+                CongestionControl::Block
+            } else {
+                CongestionControl::Drop
+            })
             .priority(Priority::RealTime)
             // Sent at once, not batched with the next.
             .express(true)
@@ -402,6 +415,7 @@ mod tests {
             },
             "hil/zt/state",
             "hil/zt/rotor_cmd",
+            true,
         )
         .unwrap();
         let ctl = ZenohLink::open(
@@ -411,6 +425,7 @@ mod tests {
             },
             "hil/zt/rotor_cmd",
             "hil/zt/state",
+            true,
         )
         .unwrap();
         (plant, ctl, at)

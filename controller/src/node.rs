@@ -236,6 +236,7 @@ pub fn run<C: Controller>(
                 &ends.for_role("controller"),
                 &t.rotor_cmd(),
                 &t.state(),
+                opts.sync == SyncMode::Lockstep,
             )?;
             run_on(link, ctl, opts, shutdown)
         }

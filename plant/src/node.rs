@@ -322,6 +322,7 @@ pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, 
                 &ends.for_role("plant"),
                 &t.state(),
                 &t.rotor_cmd(),
+                opts.sync == SyncMode::Lockstep,
             )?;
             run_on(link, opts, shutdown)
         }
