@@ -1732,11 +1732,15 @@ fn stranger_flooding_the_bridges_udp_port_is_refused_and_the_flight_flies_on() {
     assert_eq!(v["ended"], "completed", "{v}");
     let steps = n(&v["steps"]);
     assert_eq!(steps, 12_000, "{v}");
-    // The rate: a command applied, a state published, a command sent every millisecond (with a
-    // tenth for scheduling) of what the machine gave a 1 kHz loop through the flood; nothing
-    // of the flood reaches the bridge, so only the machine's load can cost it periods.
+    // The rate: a command received, a state published, a command sent every millisecond (with
+    // a tenth for scheduling) of what the machine gave a 1 kHz loop through the flood; nothing
+    // of the flood reaches the bridge, so only the machine's load can cost it periods. The
+    // vehicle's applied commands are fewer in free mode and no measure of the flood: two that
+    // come in one tick (the chain's jitter, which a 1 kHz sleeper does not see) are one applied
+    // and one superseded (seen: 10 344 applied of 11 590 sent, none lost).
     let floor = (0.9 * share * steps as f64) as u64;
-    assert!(n(&v["commands"]) >= floor, "floor {floor}: {v}");
+    assert!(n(&v["commands_received"]) >= floor, "floor {floor}: {v}");
+    assert!(n(&v["commands"]) <= n(&v["commands_received"]), "{v}");
     let final_error = v["final_position_error_m"].as_f64().unwrap();
     assert!(
         final_error < 0.005,

@@ -93,7 +93,11 @@ pub struct VehicleReport {
     pub protocol: &'static str,
     pub link: String,
     pub sync: String,
+    /// Commands applied: in free mode the newest of those that came since the last tick.
     pub commands: u64,
+    /// Commands received whole, applied or not (free: an older one that came in the same tick
+    /// as a newer one is superseded, not lost).
+    pub commands_received: u64,
     pub disarmed_commands: u64,
     pub drops: DropCounts,
     pub foreign_datagrams: u64,
@@ -129,6 +133,7 @@ struct Vehicle<'a> {
     out: Vec<u8>,
     buf: Vec<u8>,
     commands: u64,
+    received: u64,
     disarmed: u64,
     oversized: u64,
     /// When the last state went onto the wire.
@@ -181,6 +186,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         out: Vec::with_capacity(1024),
         buf: vec![0; 4096],
         commands: 0,
+        received: 0,
         disarmed: 0,
         oversized: 0,
         sent_ns: 0,
@@ -223,6 +229,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         link: v.wire.describe(),
         sync: opts.sync.to_string(),
         commands: v.commands,
+        commands_received: v.received,
         disarmed_commands: v.disarmed,
         drops: {
             let mut d = v.codec.drops();
@@ -486,10 +493,14 @@ impl Vehicle<'_> {
             let tick = pacer.wait();
             self.tick_late_ns = Some(tick.woke_ns.saturating_sub(tick.deadline_ns));
             let mut newest = None;
+            let mut came = 0;
             while let Some(n) = self.recv(Duration::ZERO)? {
-                self.codec
-                    .feed(&self.buf[..n], omega_max, &mut |r| newest = Some(r));
+                self.codec.feed(&self.buf[..n], omega_max, &mut |r| {
+                    came += 1;
+                    newest = Some(r);
+                });
             }
+            self.received += came;
             if let Some(r) = newest {
                 self.apply(&r);
             }

@@ -341,6 +341,8 @@ pub fn run(
         link: f.wire.describe(),
         sync: "free".into(),
         commands: f.commands,
+        // Every motor packet is applied as it comes.
+        commands_received: f.commands,
         disarmed_commands: f.disarmed_commands,
         drops: DropCounts {
             malformed: f.motor_refused,
