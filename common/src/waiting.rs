@@ -153,22 +153,17 @@ where
         sleep_until_ns(wake.min(now + MAX_SLEEP.as_nanos() as u64));
         now = monotonic_ns();
     }
+    // Polled from there until `margin_ns` after it is due, as `spin` waits.
     let spin_until = due.saturating_add(margin_ns).min(deadline);
-    let mut polls = 0u32;
-    loop {
-        while let Some(msg) = link.receive()? {
-            if wanted(&msg) {
-                return Ok(Waited::Got(msg));
-            }
-        }
-        polls = polls.wrapping_add(1);
-        if !polls.is_multiple_of(SPIN_POLLS_PER_CLOCK) {
-            std::hint::spin_loop();
-            continue;
-        }
-        if monotonic_ns() >= spin_until {
-            break;
-        }
+    let polled = wait_for(
+        link,
+        WaitStrategy::Spin,
+        spin_until.saturating_sub(now),
+        shutdown,
+        &mut wanted,
+    )?;
+    if !matches!(polled, Waited::TimedOut) {
+        return Ok(polled);
     }
     // Not there when due: the peer is late (or has skipped ticks). The rest as `sleep` waits.
     let left = deadline.saturating_sub(monotonic_ns());
