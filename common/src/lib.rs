@@ -26,6 +26,8 @@ pub mod shutdown;
 pub mod state;
 pub mod supervisor;
 pub mod sync;
+#[cfg(test)]
+mod test_support;
 pub mod timing;
 pub mod topics;
 pub mod waiting;

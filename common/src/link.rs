@@ -464,20 +464,7 @@ impl<Out: Wire, In: Wire> Drop for SocketLink<Out, In> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn state(seq: u64) -> State {
-        State {
-            seq,
-            session: 7,
-            step: seq,
-            sim_time: seq as f64 * 1e-3,
-            publish_ns: 1,
-            flags: 3,
-            _reserved: 0,
-            x: [0.5; 12],
-            omega: [200.0; 4],
-        }
-    }
+    use crate::test_support::state;
 
     #[test]
     fn messages_cross_a_socket_as_their_own_bytes() {
@@ -545,16 +532,9 @@ mod tests {
         }
     }
 
-    /// Asks `present` until it says yes, for up to a second (a datagram crosses in microseconds).
+    /// Up to a second for a peer to be seen: a datagram crosses in microseconds.
     fn soon(present: impl Fn() -> bool) -> bool {
-        let end = std::time::Instant::now() + Duration::from_secs(1);
-        while std::time::Instant::now() < end {
-            if present() {
-                return true;
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        false
+        crate::test_support::soon(Duration::from_secs(1), present)
     }
 
     #[test]

@@ -352,20 +352,7 @@ impl<Out: Wire, In: Wire + Send + 'static> Drop for ZenohLink<Out, In> {
 mod tests {
     use super::*;
     use crate::messages::{RotorCommand, State};
-
-    fn state(seq: u64) -> State {
-        State {
-            seq,
-            session: 7,
-            step: seq,
-            sim_time: seq as f64 * 1e-3,
-            publish_ns: 1,
-            flags: 3,
-            _reserved: 0,
-            x: [0.5; 12],
-            omega: [200.0; 4],
-        }
-    }
+    use crate::test_support::state;
 
     #[test]
     fn a_frame_carries_the_message_s_own_bytes_behind_the_header() {
@@ -431,15 +418,9 @@ mod tests {
         (plant, ctl, at)
     }
 
-    fn soon(mut done: impl FnMut() -> bool) -> bool {
-        let end = std::time::Instant::now() + Duration::from_secs(10);
-        while std::time::Instant::now() < end {
-            if done() {
-                return true;
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        false
+    /// Up to 10 s for Zenoh's peers to meet and deliver.
+    fn soon(done: impl FnMut() -> bool) -> bool {
+        crate::test_support::soon(Duration::from_secs(10), done)
     }
 
     #[test]
