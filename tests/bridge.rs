@@ -15,15 +15,6 @@ use serde_json::Value;
 mod common;
 use common::*;
 
-/// A UDP port nobody uses right now (the OS picks it; the peer binds it a moment later).
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// Kills the children still running when a test fails, so nothing outlives it.
 struct Children(Vec<Child>);
 
@@ -52,16 +43,8 @@ impl Drop for Children {
     }
 }
 
-fn sim_log(dir: &Path, name: &str, args: &[&str]) -> Vec<RunRow> {
-    let out = dir.join(name);
-    let o = Command::new(HIL)
-        .arg("sim")
-        .args(args)
-        .args(["--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    read_file(&out).unwrap()
+fn sim_rows(dir: &Path, name: &str, args: &[&str]) -> Vec<RunRow> {
+    read_file(&sim_log(dir, name, args)).unwrap()
 }
 
 fn max_position_difference(a: &[RunRow], b: &[RunRow]) -> f64 {
@@ -89,7 +72,7 @@ fn rig(
     flight: &[&str],
     vehicle_extra: &[&str],
 ) -> (Value, Value, Vec<RunRow>) {
-    let port = free_port();
+    let port = free_udp_port();
     let log = dir.join("rig.csv");
     let listen = format!("udp-listen://127.0.0.1:{port}");
     let to = format!("udp://127.0.0.1:{port}");
@@ -146,7 +129,7 @@ fn the_full_rig_in_lockstep_over_mavlink_flies_the_paper_for_lqr_and_fl() {
         }
         // The same flight as `hil sim`, up to the wire's quantization (positions in 1e-7 deg
         // ≈ 1.1 cm north, 0.75 cm east; velocities in cm/s), which the loop feeds back.
-        let sim = sim_log(dir.path(), "sim.csv", &flight);
+        let sim = sim_rows(dir.path(), "sim.csv", &flight);
         assert_eq!(rows.len(), sim.len());
         let diff = max_position_difference(&rows, &sim);
         assert!(diff < 0.03, "{law}: rig and sim differ by {diff} m");
@@ -179,7 +162,7 @@ fn lqi_flies_the_full_rig_and_integrates_away_the_sag_of_a_heavier_vehicle() {
     // lqr sags 1.96 m under this error; lqi ends within the wire's quantization.
     let final_error = v["final_position_error_m"].as_f64().unwrap();
     assert!(final_error < 0.02, "final error {final_error} m: {v}");
-    let sim = sim_log(dir.path(), "sim.csv", &flight);
+    let sim = sim_rows(dir.path(), "sim.csv", &flight);
     let diff = max_position_difference(&rows, &sim);
     assert!(diff < 0.03, "rig and sim differ by {diff} m");
 }
@@ -193,7 +176,7 @@ fn the_full_rig_flies_as_well_on_odometry_as_on_hil_state_quaternion() {
     // (12 s end while the reference still moves: `stable` needs the settled end of 30 s.)
     assert_eq!(v["ended"], "completed", "{v}");
     // ODOMETRY carries positions and velocities as f32 metres: far finer than lat/lon.
-    let sim = sim_log(dir.path(), "sim.csv", &flight);
+    let sim = sim_rows(dir.path(), "sim.csv", &flight);
     let diff = max_position_difference(&rows, &sim);
     assert!(diff < 1e-4, "rig and sim differ by {diff} m");
 }
@@ -247,7 +230,7 @@ fn python_peer(script: &str, args: &[&str]) -> Child {
 fn an_independent_ardupilot_json_backend_flies_with_our_controller_and_every_value_matches() {
     let dir = tempfile::tempdir().unwrap();
     let d = Domain::new();
-    let port = free_port();
+    let port = free_udp_port();
     let (peer_log, ctl_log) = (dir.path().join("peer.jsonl"), dir.path().join("ctl.csv"));
     let listen = format!("127.0.0.1:{port}");
     let mut kids = Children(vec![python_peer(
@@ -335,7 +318,7 @@ fn signal(child: &Child, sig: i32) {
 fn a_paused_vehicle_makes_the_state_invalid_and_the_motors_off_and_a_resumed_one_flies_on() {
     let dir = tempfile::tempdir().unwrap();
     let d = Domain::new();
-    let port = free_port();
+    let port = free_udp_port();
     let log = dir.path().join("rig.csv");
     // Free: the vehicle flies in real time, so there is a flight going on to pause.
     let flight = ["--law", "fl", "--duration", "8", "--sync", "free", "--json"];
@@ -396,7 +379,7 @@ fn a_paused_vehicle_makes_the_state_invalid_and_the_motors_off_and_a_resumed_one
 fn a_killed_controller_turns_the_motors_off_and_a_restarted_one_rearms_the_bridge() {
     let dir = tempfile::tempdir().unwrap();
     let d = Domain::new();
-    let port = free_port();
+    let port = free_udp_port();
     let log = dir.path().join("rig.csv");
     let flight = [
         "--law",
@@ -477,7 +460,7 @@ fn motors_went_off_in_flight_and_came_back(rows: &[RunRow]) {
 fn a_bridge_waiting_for_its_controller_reads_its_wire_and_counts_what_came() {
     use hil_bridge::mavlink_codec::{MavlinkVehicle, VehicleConfig};
     let d = Domain::new();
-    let port = free_port();
+    let port = free_udp_port();
     let link = format!("udp-listen://127.0.0.1:{port}");
     // No controller comes: the bridge gives up after its peer timeout, with its report.
     let bridge = d.spawn(
@@ -536,7 +519,7 @@ fn a_bridge_waiting_for_its_controller_reads_its_wire_and_counts_what_came() {
 fn a_vehicle_killed_and_restarted_mid_flight_flies_again_on_the_controllers_commands() {
     let dir = tempfile::tempdir().unwrap();
     let d = Domain::new();
-    let port = free_port();
+    let port = free_udp_port();
     let (first_log, second_log, ctl_log) = (
         dir.path().join("vehicle-1.csv"),
         dir.path().join("vehicle-2.csv"),

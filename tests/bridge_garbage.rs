@@ -212,14 +212,6 @@ fn nice_this_thread() {
     }
 }
 
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// CPU time of `pid` (user + system), in clock ticks.
 fn cpu_ticks(pid: u32) -> u64 {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
@@ -1184,7 +1176,7 @@ fn lockstep_run(
     let flight = ["--duration", &duration, "--sync", "lockstep", "--json"];
     let (mut end, url): (Box<dyn VehicleEnd>, String) = match link {
         LinkKind::Datagram => {
-            let port = free_port();
+            let port = free_udp_port();
             let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
             sock.connect(("127.0.0.1", port)).unwrap();
             (Box::new(sock), format!("udp-listen://127.0.0.1:{port}"))
@@ -1472,7 +1464,7 @@ fn flood_from_the_peer(protocol: Protocol, seed: u64) -> (Value, Value, Flood, M
     let d = Domain::new();
     let dir = tempfile::tempdir().unwrap();
     let ctl_log = dir.path().join("ctl.csv");
-    let port = free_port();
+    let port = free_udp_port();
     let duration = seconds.to_string();
     let flight = ["--duration", &duration, "--sync", "free", "--json"];
     let url = format!("udp-listen://127.0.0.1:{port}");
@@ -1663,7 +1655,7 @@ fn stranger(to: SocketAddr, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<u6
 fn stranger_flooding_the_bridges_udp_port_is_refused_and_the_flight_flies_on() {
     let _one = flood_lock();
     let d = Domain::new();
-    let (vport, bport) = (free_port(), free_port());
+    let (vport, bport) = (free_udp_port(), free_udp_port());
     let flight = [
         "--law",
         "fl",
@@ -1795,7 +1787,7 @@ fn stranger_flooding_a_listening_bridge_is_counted_and_cannot_hold_off_the_state
     let d = Domain::new();
     let dir = tempfile::tempdir().unwrap();
     let ctl_log = dir.path().join("ctl.csv");
-    let port = free_port();
+    let port = free_udp_port();
     let duration = seconds.to_string();
     let flight = ["--duration", &duration, "--sync", "free", "--json"];
     let url = format!("udp-listen://127.0.0.1:{port}");

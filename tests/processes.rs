@@ -10,35 +10,6 @@ use std::time::Duration;
 mod common;
 use common::*;
 
-fn sim_log(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
-    let out = dir.join(name);
-    let o = Command::new(HIL)
-        .arg("sim")
-        .args(args)
-        .args(["--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    out
-}
-
-fn assert_same_file(a: &Path, b: &Path) {
-    let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
-    assert!(x.len() > 1000, "{} is too short", a.display());
-    if x != y {
-        let line = x
-            .split(|c| *c == b'\n')
-            .zip(y.split(|c| *c == b'\n'))
-            .position(|(p, q)| p != q);
-        panic!(
-            "{} and {} differ (first at line {:?})",
-            a.display(),
-            b.display(),
-            line.map(|l| l + 1)
-        );
-    }
-}
-
 #[test]
 fn lockstep_across_two_processes_equals_sim_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();

@@ -38,23 +38,20 @@ mod with_zenoh {
         HostPair::new().unwrap_or_else(|e| panic!("tests/two_hosts.rs needs two hosts: {e}"))
     }
 
-    /// A TCP port free on loopback a moment ago.
-    fn free_port() -> u16 {
-        std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port()
-    }
-
     /// `hil SUB ARGS` on `host`, in domain `d`, behind its own tmpfs mounts.
     fn spawn_on(host: &Host, d: &Domain, sub: &str, args: &[&str]) -> Child {
         let mut all: Vec<String> = args.iter().map(|s| s.to_string()).collect();
         all.extend(d.args());
         let mut argv: Vec<&str> = vec![sub];
         argv.extend(all.iter().map(String::as_str));
+        spawn_argv_on(host, d, &argv)
+    }
+
+    /// `hil ARGV` on `host`, behind the tmpfs mounts under `d`'s folder, without the domain's
+    /// options (for a process that speaks no iceoryx2).
+    fn spawn_argv_on(host: &Host, d: &Domain, argv: &[&str]) -> Child {
         let root = d.root_path().display().to_string();
-        let (program, wrapped) = host.command(&root, HIL, &argv);
+        let (program, wrapped) = host.command(&root, HIL, argv);
         Command::new(program)
             .args(wrapped)
             .stdout(Stdio::piped())
@@ -63,41 +60,13 @@ mod with_zenoh {
             .unwrap()
     }
 
-    fn sim_log(dir: &Path, args: &[&str]) -> std::path::PathBuf {
-        let out = dir.join("sim.csv");
-        let o = Command::new(HIL)
-            .arg("sim")
-            .args(args)
-            .args(["--out", out.to_str().unwrap()])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        out
-    }
-
-    fn assert_same_file(a: &Path, b: &Path) {
-        let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
-        assert!(x.len() > 1000, "{} is too short", a.display());
-        let first = x
-            .split(|c| *c == b'\n')
-            .zip(y.split(|c| *c == b'\n'))
-            .position(|(p, q)| p != q);
-        assert!(
-            x == y,
-            "{} and {} differ (first at line {:?})",
-            a.display(),
-            b.display(),
-            first.map(|l| l + 1)
-        );
-    }
-
     #[test]
     fn lockstep_over_zenoh_on_one_host_equals_sim_bit_for_bit() {
         let dir = tempfile::tempdir().unwrap();
         let flight = ["--law", "fl", "--duration", "3", "--control-rate", "250"];
-        let expect = sim_log(dir.path(), &flight);
+        let expect = sim_log(dir.path(), "sim.csv", &flight);
         let got = dir.path().join("run.csv");
-        let at = format!("tcp/127.0.0.1:{}", free_port());
+        let at = format!("tcp/127.0.0.1:{}", free_tcp_port());
         let d = Domain::new();
         let mut args = flight.to_vec();
         args.extend(["--sync", "lockstep", "--transport", "zenoh"]);
@@ -121,7 +90,7 @@ mod with_zenoh {
         let pair = hosts();
         let dir = tempfile::tempdir().unwrap();
         let flight = ["--law", "lqr", "--duration", "3"];
-        let expect = sim_log(dir.path(), &flight);
+        let expect = sim_log(dir.path(), "sim.csv", &flight);
         let got = dir.path().join("plant.csv");
         let d = Domain::new();
         let listen = format!("tcp/{}:7447", pair.a.addr);
@@ -272,7 +241,7 @@ mod with_zenoh {
     #[test]
     fn garbage_from_a_third_peer_on_the_key_expression_is_refused_and_counted() {
         let d = Domain::new();
-        let at = format!("tcp/127.0.0.1:{}", free_port());
+        let at = format!("tcp/127.0.0.1:{}", free_tcp_port());
         let run_id = format!("garbage{}", std::process::id());
         let ev = Events::new();
         let eva = ev.args();
@@ -325,7 +294,7 @@ mod with_zenoh {
     #[test]
     fn a_restarted_controller_is_found_again_over_zenoh() {
         let d = Domain::new();
-        let at = format!("tcp/127.0.0.1:{}", free_port());
+        let at = format!("tcp/127.0.0.1:{}", free_tcp_port());
         let ev = Events::new();
         let eva = ev.args();
         let mut p = vec!["--sync", "free", "--duration", "8", "--transport", "zenoh"];
@@ -380,7 +349,7 @@ mod with_zenoh {
         b: Option<&Host>,
         zenoh: Option<&str>,
     ) -> (serde_json::Value, Vec<u8>) {
-        let port = free_port().to_string();
+        let port = free_tcp_port().to_string();
         let flight = ["--sync", "lockstep", "--duration", "3", "--json"];
         let listen = format!("udp-listen://127.0.0.1:{port}");
         let to = format!("udp://127.0.0.1:{port}");
@@ -400,16 +369,9 @@ mod with_zenoh {
         // The vehicle speaks no iceoryx2: it takes none of the domain's options.
         let vehicle = match a {
             Some(h) => {
-                let root = d.root_path().display().to_string();
                 let mut argv = vec!["vehicle"];
                 argv.extend(&v);
-                let (program, wrapped) = h.command(&root, HIL, &argv);
-                Command::new(program)
-                    .args(wrapped)
-                    .stdout(Stdio::piped())
-                    .stderr(Stdio::piped())
-                    .spawn()
-                    .unwrap()
+                spawn_argv_on(h, d, &argv)
             }
             None => d.spawn("vehicle", &v),
         };

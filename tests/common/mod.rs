@@ -413,3 +413,54 @@ pub fn mcap_check(mcap: &std::path::Path, csv: Option<&std::path::Path>, stream:
     let o = c.output().unwrap();
     json_of(&o, "mcap_check.py")
 }
+
+/// `hil sim ARGS`, its log written to `dir/name`: the reference a flight of processes is
+/// compared with.
+pub fn sim_log(dir: &std::path::Path, name: &str, args: &[&str]) -> std::path::PathBuf {
+    let out = dir.join(name);
+    let o = Command::new(HIL)
+        .arg("sim")
+        .args(args)
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+/// The two files are the same bytes (bit for bit), and long enough to mean it; else the first
+/// line they differ at.
+pub fn assert_same_file(a: &std::path::Path, b: &std::path::Path) {
+    let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    assert!(x.len() > 1000, "{} is too short", a.display());
+    if x != y {
+        let line = x
+            .split(|c| *c == b'\n')
+            .zip(y.split(|c| *c == b'\n'))
+            .position(|(p, q)| p != q);
+        panic!(
+            "{} and {} differ (first at line {:?})",
+            a.display(),
+            b.display(),
+            line.map(|l| l + 1)
+        );
+    }
+}
+
+/// A UDP port nobody uses right now (the OS picks it; the peer binds it a moment later).
+pub fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A TCP port free on loopback a moment ago.
+pub fn free_tcp_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
