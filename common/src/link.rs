@@ -249,6 +249,27 @@ where
     }
 }
 
+/// Sleeps in poll(2) until `fd` is readable or `timeout` has passed (in whole milliseconds, at
+/// least one): whether it is readable; false after a signal too (the caller looks again).
+pub(crate) fn poll_readable(fd: std::os::fd::RawFd, timeout: Duration) -> io::Result<bool> {
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ms = timeout.as_millis().clamp(1, i32::MAX as u128) as i32;
+    // Safety: one valid pollfd for the duration of the call.
+    let n = unsafe { libc::poll(&mut pfd, 1, ms) };
+    if n < 0 {
+        let e = io::Error::last_os_error();
+        if e.kind() == io::ErrorKind::Interrupted {
+            return Ok(false);
+        }
+        return Err(e);
+    }
+    Ok(n > 0)
+}
+
 /// A datagram socket of either kind.
 enum Sock {
     /// Connected to the peer: it sends only there and receives only from there.
@@ -409,22 +430,7 @@ impl<Out: Wire, In: Wire> Link<Out, In> for SocketLink<Out, In> {
 
     #[inline]
     fn wait(&self, timeout: Duration) -> Result<bool, LinkError> {
-        let mut pfd = libc::pollfd {
-            fd: self.fd(),
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        let ms = timeout.as_millis().clamp(1, i32::MAX as u128) as i32;
-        // Safety: one valid pollfd for the duration of the call.
-        let n = unsafe { libc::poll(&mut pfd, 1, ms) };
-        if n < 0 {
-            let e = io::Error::last_os_error();
-            if e.kind() == io::ErrorKind::Interrupted {
-                return Ok(false);
-            }
-            return Err(self.io("poll", e));
-        }
-        Ok(n > 0)
+        poll_readable(self.fd(), timeout).map_err(|e| self.io("poll", e))
     }
 
     /// Looks (without taking) for a datagram from the peer, then probes it: the peer, if it

@@ -44,7 +44,7 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::{CongestionControl, Priority};
 
 use crate::contract::CONTRACT_VERSION;
-use crate::link::{Link, LinkError, Wire, ZenohEndpoints};
+use crate::link::{Link, LinkError, Wire, ZenohEndpoints, poll_readable};
 
 /// `HILZ`: a frame of ours.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"HILZ");
@@ -304,28 +304,16 @@ impl<Out: Wire, In: Wire + Send + 'static> Link<Out, In> for ZenohLink<Out, In> 
         if !self.ring.borrow().is_empty() {
             return Ok(true);
         }
-        let mut pfd = libc::pollfd {
-            fd: self.shared.wake.as_raw_fd(),
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        let ms = timeout.as_millis().clamp(1, i32::MAX as u128) as i32;
-        // Safety: one valid pollfd for the duration of the call.
-        let n = unsafe { libc::poll(&mut pfd, 1, ms) };
-        if n < 0 {
-            let e = io::Error::last_os_error();
-            if e.kind() == io::ErrorKind::Interrupted {
-                return Ok(false);
-            }
-            return Err(LinkError::Socket {
+        let woken = poll_readable(self.shared.wake.as_raw_fd(), timeout).map_err(|e| {
+            LinkError::Socket {
                 what: "poll",
                 endpoint: "zenoh eventfd".into(),
                 source: e,
-            });
-        }
+            }
+        })?;
         // A push after this read writes the eventfd again: no wake-up is lost.
         self.drain_wake();
-        Ok(n > 0 || !self.ring.borrow().is_empty())
+        Ok(woken || !self.ring.borrow().is_empty())
     }
 
     fn peer_present(&self) -> bool {
