@@ -11,6 +11,6 @@ pub mod sweep;
 pub mod sweep_plot;
 
 /// Shared with the processes; re-exported where `hil sim` users found them.
-pub use hil_common::{flight_stats, runlog};
+pub use hil_record::{flight_stats, runlog};
 
 pub use cli::controller::controller_main;

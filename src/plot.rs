@@ -16,7 +16,7 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 use thiserror::Error;
 
-use hil_common::runlog::RunRow;
+use hil_record::runlog::RunRow;
 
 #[derive(Debug, Error)]
 pub enum PlotError {

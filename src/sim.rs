@@ -8,11 +8,11 @@ use hil_controller::{DesignError, LawKind, PaperController, Reference};
 use hil_plant::{Plant, PlantError, PlantOptions, state};
 use thiserror::Error;
 
-pub use hil_common::timing::{Timing, TimingError};
+pub use hil_loop::timing::{Timing, TimingError};
 
 use crate::config::{Config, Culprits};
-use hil_common::flight_stats::FlightStats;
-use hil_common::runlog::RunRow;
+use hil_record::flight_stats::FlightStats;
+use hil_record::runlog::RunRow;
 
 /// Everything a flight is made of.
 /// What a flight is made of but the law: what a user's own controller is given
@@ -81,7 +81,7 @@ impl Flight {
 }
 
 /// What `hil sim --json` prints: the flight summary every process shares.
-pub use hil_common::report::FlightSummary as SimSummary;
+pub use hil_record::report::FlightSummary as SimSummary;
 
 pub struct SimOutcome {
     pub summary: SimSummary,
@@ -122,7 +122,7 @@ pub fn run(flight: &Flight, record_every: Option<u64>) -> Result<SimOutcome, Sim
         stats.record(t, plant.state(), &r, plant.rotor_speeds());
         if record_every.is_some() && k.is_multiple_of(decimate) {
             rows.push(plant.log_row(&r));
-            row_ns.push(hil_common::clock::monotonic_ns());
+            row_ns.push(hil_loop::clock::monotonic_ns());
         }
         if plant.has_diverged() {
             stats.diverged(t);

@@ -483,7 +483,7 @@ fn disarming_stops_the_motors_and_the_body_falls_to_the_ground() {
     let disarmed = f.events.named("disarmed");
     assert_eq!(disarmed.len(), 1, "{}", f.events.dump());
     let at = match disarmed[0].kind {
-        hil_common::events::EventKind::Disarmed { sim_time } => sim_time,
+        hil_record::events::EventKind::Disarmed { sim_time } => sim_time,
         _ => unreachable!(),
     };
     assert!(at > 3.0 && at < 3.5, "disarmed at {at}");
@@ -532,7 +532,7 @@ fn a_killed_betaflight_is_a_lost_controller_the_body_falls_and_the_log_says_so()
     let start = Instant::now();
     let flying = loop {
         let high = f.events.named("status").iter().any(|r| match &r.kind {
-            hil_common::events::EventKind::Status(s) => s.z_m.is_some_and(|z| z > 0.9),
+            hil_record::events::EventKind::Status(s) => s.z_m.is_some_and(|z| z > 0.9),
             _ => false,
         });
         if high || start.elapsed() > Duration::from_secs(60) {
@@ -556,19 +556,19 @@ fn a_killed_betaflight_is_a_lost_controller_the_body_falls_and_the_log_says_so()
     let lost = f.events.named("peer_lost");
     assert_eq!(lost.len(), 1, "{}", f.events.dump());
     assert!(matches!(&lost[0].kind,
-        hil_common::events::EventKind::PeerLost { peer, .. } if peer == "betaflight"));
+        hil_record::events::EventKind::PeerLost { peer, .. } if peer == "betaflight"));
     let fs = f.events.named("failsafe_entered");
     assert!(
         matches!(
             fs.first().map(|r| &r.kind),
-            Some(hil_common::events::EventKind::FailsafeEntered { zero: true, .. })
+            Some(hil_record::events::EventKind::FailsafeEntered { zero: true, .. })
         ),
         "{}",
         f.events.dump()
     );
     let ended = f.events.named("ended");
     assert!(matches!(&ended.last().unwrap().kind,
-        hil_common::events::EventKind::Ended { how, .. } if how == "controller-lost"));
+        hil_record::events::EventKind::Ended { how, .. } if how == "controller-lost"));
     // The run log ends with how it ended, the body on the ground, motors stopped after the
     // failsafe.
     assert_eq!(end_record(&log)["ended"], "controller-lost");

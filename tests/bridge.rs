@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use hil_common::runlog::{RunRow, read_file};
+use hil_record::runlog::{RunRow, read_file};
 use serde_json::Value;
 
 mod common;

@@ -25,8 +25,8 @@ use hil_bridge::codec::{BridgeCodec, Protocol};
 use hil_bridge::frames::Origin;
 use hil_bridge::mavlink_codec::{BridgeConfig, MavlinkBridge, MavlinkVehicle, VehicleConfig};
 use hil_bridge::observation::{DropCounts, Observation};
-use hil_common::reference::Reference;
-use hil_common::runlog::{RunRow, read_file};
+use hil_record::runlog::{RunRow, read_file};
+use hil_reference::Reference;
 use serde_json::Value;
 
 mod common;

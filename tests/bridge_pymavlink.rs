@@ -15,7 +15,7 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use hil_common::runlog::{RunRow, read_file};
+use hil_record::runlog::{RunRow, read_file};
 use serde_json::Value;
 
 mod common;

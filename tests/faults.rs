@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use hil_common::log_writer::{EndRecord, end_record_path};
-use hil_common::runlog::read_file;
+use hil_record::log_writer::{EndRecord, end_record_path};
+use hil_record::runlog::read_file;
 use serde_json::Value;
 
 mod common;

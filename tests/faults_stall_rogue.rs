@@ -17,12 +17,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use hil_common::clock::monotonic_ns;
-use hil_common::events::{EventKind, EventRecord};
-use hil_common::ipc::{DomainGuard, Inbox, IpcOptions, Outbox, join_domain};
-use hil_common::messages::{MAX_ROTOR_SPEED, RotorCommand, State, flags};
-use hil_common::state::{DPHI, PSI, VY, X, Z};
-use hil_common::topics::Topics;
+use hil_link::ipc::{DomainGuard, Inbox, IpcOptions, Outbox, join_domain};
+use hil_link::messages::{MAX_ROTOR_SPEED, RotorCommand, State, flags};
+use hil_link::state::{DPHI, PSI, VY, X, Z};
+use hil_link::topics::Topics;
+use hil_loop::clock::monotonic_ns;
+use hil_record::events::{EventKind, EventRecord};
 use serde_json::Value;
 
 mod common;
@@ -1169,7 +1169,7 @@ fn in_a_free_rig_rogue_samples_published_too_long_ago_are_refused_as_stale() {
     );
     // The plant never applied a rogue command: no step of the log flew its rotor speeds.
     assert_eq!(u(p, "dropped_log_rows"), 0);
-    let rows = hil_common::runlog::read_file(&plant_csv).unwrap();
+    let rows = hil_record::runlog::read_file(&plant_csv).unwrap();
     assert_eq!(rows.len(), 8001);
     assert!(
         !rows.iter().any(|row| row.w == rogue_omega),

@@ -247,7 +247,7 @@ fn a_foreign_controller_s_garbage_is_refused_and_counted_and_its_death_is_a_lost
         .named("rejected")
         .iter()
         .filter_map(|r| match &r.kind {
-            hil_common::events::EventKind::Rejected { what, why, .. } => {
+            hil_record::events::EventKind::Rejected { what, why, .. } => {
                 Some(format!("{what}: {why}"))
             }
             _ => None,

@@ -261,7 +261,7 @@ fn a_killed_controller_puts_the_plant_in_failsafe_and_a_restarted_one_brings_it_
     assert_eq!(restarted.len(), 1, "{}", events.dump());
     assert_eq!(
         restarted[0].kind,
-        hil_common::events::EventKind::PeerRestarted {
+        hil_record::events::EventKind::PeerRestarted {
             peer: "controller".into()
         }
     );
@@ -289,7 +289,7 @@ fn a_killed_plant_is_reported_by_the_controller() {
     let ended = ctl_events.named("ended");
     match &ended[..] {
         [e] => match &e.kind {
-            hil_common::events::EventKind::Ended { how, error } => {
+            hil_record::events::EventKind::Ended { how, error } => {
                 assert_eq!(how, "error");
                 let error = error.as_deref().unwrap_or("");
                 assert!(error.contains("the plant has been silent"), "{error}");
@@ -460,8 +460,8 @@ fn the_controller_log_holds_exactly_the_states_the_plant_logged_and_the_commands
     let plant = d.spawn("plant", &plant_args);
     json_of(&plant.wait_with_output().unwrap(), "hil plant");
     let cv = json_of(&ctl.wait_with_output().unwrap(), "hil controller");
-    let p = hil_common::runlog::read_file(&plant_csv).unwrap();
-    let c = hil_common::runlog::read_file(&ctl_csv).unwrap();
+    let p = hil_record::runlog::read_file(&plant_csv).unwrap();
+    let c = hil_record::runlog::read_file(&ctl_csv).unwrap();
     assert_eq!(cv["log_rows"], c.len() as u64);
     assert_eq!(c.len(), 3001);
     assert_eq!(p.len(), c.len());

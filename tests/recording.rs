@@ -373,7 +373,7 @@ fn a_plant_stopped_by_sigint_in_flight_finishes_its_mcap_whole_with_every_step_o
         events
             .named("status")
             .iter()
-            .any(|r| matches!(&r.kind, hil_common::events::EventKind::Status(s) if s.steps > 1000))
+            .any(|r| matches!(&r.kind, hil_record::events::EventKind::Status(s) if s.steps > 1000))
     });
     assert!(flown, "the plant did not fly: {}", events.dump());
     // SIGINT, as a user's Ctrl-C.

@@ -4,14 +4,14 @@
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use hil_common::clock::monotonic_ns;
-use hil_common::clock::sleep_until_ns;
-use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{Inbox, IpcOptions, Outbox, leave_domain, open_node};
-use hil_common::messages::{RotorCommand, State};
-use hil_common::pacer::{DEFAULT_SPIN_MARGIN_NS, Pacer, PacerConfig, WaitStrategy};
-use hil_common::rt::{self, RtRequest};
-use hil_common::waiting::HYBRID_POLL_NS;
+use hil_link::ipc::{Inbox, IpcOptions, Outbox, leave_domain, open_node};
+use hil_link::messages::{RotorCommand, State};
+use hil_link::waiting::HYBRID_POLL_NS;
+use hil_loop::clock::monotonic_ns;
+use hil_loop::clock::sleep_until_ns;
+use hil_loop::histogram::LatencyHistogram;
+use hil_loop::pacer::{DEFAULT_SPIN_MARGIN_NS, Pacer, PacerConfig, WaitStrategy};
+use hil_loop::rt::{self, RtRequest};
 
 use crate::BenchError;
 

@@ -31,7 +31,7 @@ use runner::{CaseResult, RunOptions};
 #[derive(Debug, Error)]
 pub enum BenchError {
     #[error(transparent)]
-    Spawn(#[from] hil_common::supervisor::SupervisorError),
+    Spawn(#[from] hil_supervisor::SupervisorError),
     #[error("case {case}: the {role} failed: {message}")]
     Case {
         case: String,

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use hdrhistogram::Histogram;
-use hil_common::histogram::LatencySummary;
+use hil_loop::histogram::LatencySummary;
 use serde::Serialize;
 use serde_json::Value;
 

@@ -8,9 +8,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::IpcOptions;
-use hil_common::supervisor::{ChildId, ChildSpec, Finished, Supervisor, Usage};
+use hil_link::ipc::IpcOptions;
+use hil_loop::histogram::LatencyHistogram;
+use hil_supervisor::{ChildId, ChildSpec, Finished, Supervisor, Usage};
 use serde_json::Value;
 
 use crate::BenchError;
@@ -204,7 +204,7 @@ fn domain_args(opts: &RunOptions, index: usize) -> Vec<String> {
 /// Whether SCHED_FIFO is asked for in `case`: spinning under SCHED_FIFO with RT throttling on
 /// stalls 50 ms a second, and the processes would refuse it, so a spinning case runs without.
 fn fifo(opts: &RunOptions, case: &Case) -> bool {
-    opts.rt_priority.is_some() && !(case.wait == "spin" && hil_common::rt::rt_throttling_enabled())
+    opts.rt_priority.is_some() && !(case.wait == "spin" && hil_loop::rt::rt_throttling_enabled())
 }
 
 /// The real-time options of `hil plant` and `hil controller` in `case`, but the CPU.
@@ -293,7 +293,7 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
     let reports = supervise_reports(case, &mut sup, &[plant, controller], limit(opts), &optional);
     // A program of the user's may leave last without removing the domain's file.
     if let Ok(config) = opts.ipc.config() {
-        hil_common::ipc::leave_domain(&config);
+        hil_link::ipc::leave_domain(&config);
     }
     let Reports { json, usage } = reports?;
     let mut reports = json.into_iter();

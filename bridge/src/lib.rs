@@ -5,15 +5,15 @@
 //! * [`mavlink_codec`], [`ardupilot_json`]: the two protocols, each with its bridge side and its
 //!   vehicle side; [`codec`] puts them behind one face.
 //! * [`wire`]: the links: UDP to a peer, UDP listening for one, a serial port.
-//! * [`node`]: the bridge process; [`vehicle`]: our plant behind a wire.
-//! * [`betaflight`]: our plant as Betaflight SITL's simulator, with a pilot on its sticks.
+//! * [`node`]: the bridge process.
+//!
+//! The other side of these wires, our plant playing the vehicle (and Betaflight's SITL flying
+//! it), is `hil-vehicle`: the bridge does not depend on the simulated body it replaces.
 
 pub mod ardupilot_json;
-pub mod betaflight;
 pub mod codec;
 pub mod frames;
 pub mod mavlink_codec;
 pub mod node;
 pub mod observation;
-pub mod vehicle;
 pub mod wire;

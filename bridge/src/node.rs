@@ -16,18 +16,20 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
-use hil_common::alloc_count;
-use hil_common::clock::monotonic_ns;
-use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
-use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{IpcError, IpcOptions, join_domain};
-use hil_common::link::{IpcLink, Link, LinkError, ZenohEndpoints};
-use hil_common::messages::{RotorCommand, State as StateMsg, flags, new_session};
-use hil_common::pacer::WaitStrategy;
-use hil_common::shutdown::Shutdown;
-use hil_common::sync::SyncMode;
-use hil_common::topics::Topics;
-use hil_common::waiting::{Waited, wait_for};
+use hil_link::ipc::{IpcError, IpcOptions};
+use hil_link::link::{Link, LinkError, Transport, ZenohEndpoints};
+use hil_link::messages::{RotorCommand, State as StateMsg, flags, new_session};
+use hil_link::topics::Topics;
+use hil_link::waiting::{Waited, wait_for};
+use hil_loop::alloc_count;
+use hil_loop::clock::monotonic_ns;
+use hil_loop::histogram::LatencyHistogram;
+use hil_loop::pacer::WaitStrategy;
+use hil_loop::shutdown::Shutdown;
+use hil_loop::sync::SyncMode;
+use hil_node::connect::{BodySide, ConnectError, OnLink, connect};
+use hil_node::status::StatusTimer;
+use hil_record::events::{EventSink, LoopEvent, Status, spawn_logger};
 use serde::Serialize;
 use thiserror::Error;
 
@@ -70,7 +72,7 @@ pub struct BridgeOptions {
     /// Put the latency histogram whole into the report (for `hil bench`).
     pub export_histograms: bool,
     /// Real-time setup of the loop thread.
-    pub rt: hil_common::rt::RtRequest,
+    pub rt: hil_loop::rt::RtRequest,
 }
 
 #[derive(Debug, Error)]
@@ -82,7 +84,16 @@ pub enum BridgeError {
     #[error(transparent)]
     Wire(#[from] WireError),
     #[error(transparent)]
-    Rt(#[from] hil_common::rt::RtError),
+    Rt(#[from] hil_loop::rt::RtError),
+}
+
+impl From<ConnectError> for BridgeError {
+    fn from(e: ConnectError) -> Self {
+        match e {
+            ConnectError::Ipc(e) => Self::Ipc(e),
+            ConnectError::Link(e) => Self::Link(e),
+        }
+    }
 }
 
 /// What the bridge reports at the end (`hil bridge --json`).
@@ -116,7 +127,7 @@ pub struct BridgeReport {
     /// How many events of each kind the bridge had (`failsafe_entered`, `rearmed`, ...).
     pub events: std::collections::BTreeMap<String, u64>,
     /// Vehicle state received → the command answering it sent (lockstep), ns.
-    pub latency_ns: hil_common::histogram::LatencySummary,
+    pub latency_ns: hil_loop::histogram::LatencySummary,
     pub loop_allocations: Option<u64>,
     pub ended: String,
     /// Every histogram whole (base64 V2), when asked for (`--histograms`): for `hil bench`.
@@ -157,7 +168,7 @@ struct Bridge<'a, L: Link<StateMsg, RotorCommand>> {
     events: EventSink,
     /// When the bridge went into its failsafe (disarmed after having been armed).
     failsafe_since: Option<u64>,
-    next_status_ns: u64,
+    status: StatusTimer,
     r: BridgeReport,
 }
 
@@ -167,31 +178,35 @@ const EVENT_RING: usize = 1024;
 pub fn run(opts: &BridgeOptions, shutdown: &Shutdown) -> Result<BridgeReport, BridgeError> {
     let wire = wire::open(&opts.link, opts.bind)?;
     tracing::info!("bridge: {} over {}", opts.protocol.name(), wire.describe());
-    let t = &opts.topics;
-    match &opts.zenoh {
-        None => {
-            // `_domain` outlives the node (moved into the link, dropped in `run_on`).
-            let (_domain, node) =
-                join_domain("bridge", &opts.topics.run_id.to_string(), &opts.ipc)?;
-            let link: IpcLink<StateMsg, RotorCommand> = IpcLink::open(
-                node,
-                (&t.state(), &t.state_event()),
-                (&t.rotor_cmd(), &t.rotor_cmd_event()),
-            )?;
-            run_on(link, wire, opts, shutdown)
-        }
-        #[cfg(feature = "zenoh")]
-        Some(ends) => {
-            let link = hil_common::zenoh_link::ZenohLink::<StateMsg, RotorCommand>::open(
-                &ends.for_role("bridge"),
-                &t.state(),
-                &t.rotor_cmd(),
-                opts.sync == SyncMode::Lockstep,
-            )?;
-            run_on(link, wire, opts, shutdown)
-        }
-        #[cfg(not(feature = "zenoh"))]
-        Some(_) => Err(LinkError::ZenohNotBuilt.into()),
+    let transport = match &opts.zenoh {
+        None => Transport::Iceoryx2,
+        Some(ends) => Transport::Zenoh(ends.clone()),
+    };
+    connect::<BodySide, _>(
+        "bridge",
+        &transport,
+        &opts.topics,
+        &opts.ipc,
+        opts.sync == SyncMode::Lockstep,
+        OnBridgeLink {
+            wire,
+            opts,
+            shutdown,
+        },
+    )?
+}
+
+/// The bridge's loop, handed whichever link the transport gave.
+struct OnBridgeLink<'a> {
+    wire: Box<dyn Wire>,
+    opts: &'a BridgeOptions,
+    shutdown: &'a Shutdown,
+}
+
+impl OnLink<StateMsg, RotorCommand> for OnBridgeLink<'_> {
+    type Output = Result<BridgeReport, BridgeError>;
+    fn on<L: Link<StateMsg, RotorCommand>>(self, link: L) -> Self::Output {
+        run_on(link, self.wire, self.opts, self.shutdown)
     }
 }
 
@@ -231,7 +246,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         oversized: 0,
         events,
         failsafe_since: None,
-        next_status_ns: 0,
+        status: StatusTimer::default(),
         r: BridgeReport {
             pid: std::process::id(),
             protocol: opts.protocol.name(),
@@ -264,7 +279,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     b.r.foreign_datagrams = b.wire.foreign();
     b.r.latency_ns = b.latency.summary();
     if opts.export_histograms {
-        b.r.histograms = Some(hil_common::report::histogram_map(&[(
+        b.r.histograms = Some(hil_record::report::histogram_map(&[(
             "latency_ns",
             &b.latency,
         )]));
@@ -365,13 +380,12 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
         });
     }
 
-    /// Every [`STATUS_EVERY_NS`]: the bridge's figures so far, for whoever watches the events.
+    /// Every 100 ms ([`StatusTimer`]): the bridge's figures so far, for whoever watches the events.
     #[inline]
     fn status(&mut self, now: u64) {
-        if now < self.next_status_ns {
+        if !self.status.due(now) {
             return;
         }
-        self.next_status_ns = now + STATUS_EVERY_NS;
         self.events.emit(LoopEvent::Status(Status {
             sim_time: self.last_obs.map_or(0.0, |o| o.time_usec as f64 / 1e6),
             steps: self.r.states,
@@ -384,7 +398,7 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             failsafe_entries: self.r.failsafe_entries,
             commands_applied: self.r.commands,
             position_error_m: None,
-            z_m: self.last_obs.map(|o| o.state[hil_common::state::Z]),
+            z_m: self.last_obs.map(|o| o.state[hil_link::state::Z]),
         }));
     }
 
@@ -529,7 +543,7 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             });
         };
         // Held until the loop ends: it holds /dev/cpu_dma_latency when asked for.
-        let grant = hil_common::rt::apply(&self.opts.rt)?;
+        let grant = hil_loop::rt::apply(&self.opts.rt)?;
         grant.log();
         // ArduPilot's physics waits for a first (idle) servo packet; it is sent again until the
         // first state comes, in case the physics started after us.

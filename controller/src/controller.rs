@@ -37,7 +37,7 @@ pub trait Controller {
 
     /// The command answering the state `x` measured at simulated time `t` (s), with the rotors
     /// turning at `omega` (rad/s). The rotor speeds must be finite and within
-    /// [0, [`hil_common::messages::MAX_ROTOR_SPEED`]]: the plant refuses anything else (and
+    /// [0, [`hil_link::messages::MAX_ROTOR_SPEED`]]: the plant refuses anything else (and
     /// counts it).
     fn step(&mut self, t: f64, x: &State, omega: &RotorSpeeds) -> Command;
 

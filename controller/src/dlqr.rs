@@ -13,7 +13,7 @@ use hil_plant::{Inputs, Params};
 use nalgebra::{DMatrix, DVector};
 
 use crate::config::ControllerConfig;
-use crate::law::DesignError;
+use crate::error::DesignError;
 use crate::linearize::{hover_a, hover_b, hover_inputs};
 use crate::riccati::{CareSolution, solve_care};
 

@@ -19,9 +19,10 @@ use crate::config::{
     TABLE_II_POSITION_WEIGHTS,
 };
 use crate::eigen::eigenvalues;
-use crate::law::{DesignError, wrap_angle};
+use crate::error::DesignError;
 use crate::reference::RefSample;
 use crate::riccati::solve_care;
+use crate::tracking::wrap_angle;
 
 /// The gains (k1, k2) of the attitude loops (φ, θ, ψ) and of the position loops (x, y, z).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -6,8 +6,9 @@ use serde::Serialize;
 
 use crate::config::FlDesign;
 use crate::eigen::{as_pairs, eigenvalues};
+use crate::error::DesignError;
 use crate::fl::{loop_poles, x_loop_eigenvalues};
-use crate::law::{Design, DesignError, LawKind};
+use crate::law::{Design, LawKind};
 use crate::linearize::{hover_a, hover_b};
 
 #[derive(Debug, Clone, Serialize)]

@@ -5,17 +5,17 @@
 use std::fmt;
 use std::str::FromStr;
 
-use hil_plant::state::*;
 use hil_plant::{Inputs, Mixer, Params, RotorSpeeds, State};
 use thiserror::Error;
 
-use crate::config::{ConfigError, ControllerConfig};
+use crate::config::ControllerConfig;
 use crate::dlqr::{self, DlqrDesign, DlqrLaw};
+use crate::error::DesignError;
 use crate::fl::{self, FlGains, FlLaw};
 use crate::lqi::{self, LqiDesign, LqiLaw};
 use crate::lqr::{self, LqrDesign, LqrLaw};
 use crate::reference::{RefSample, Reference};
-use crate::riccati::CareError;
+use crate::tracking::tracking_error;
 
 /// Which control law.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -70,47 +70,6 @@ impl FromStr for LawKind {
             .find(|k| k.name() == s)
             .ok_or_else(|| UnknownLaw(s.to_owned()))
     }
-}
-
-/// Why a law could not be designed.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum DesignError {
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    #[error("{what}: {source}")]
-    Care {
-        what: &'static str,
-        source: CareError,
-    },
-    #[error(
-        "the eigenvalues cannot be computed: a matrix entry is not finite, or the iteration did not converge"
-    )]
-    Eigenvalues,
-}
-
-/// ψ folded into (−π, π], so that a yaw error never takes the long way round.
-#[inline]
-pub fn wrap_angle(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    // In range (the usual case) the angle is returned untouched, exactly and without an fmod.
-    if a > -PI && a <= PI {
-        return a;
-    }
-    let w = (a + PI).rem_euclid(TAU) - PI;
-    if w == -PI { PI } else { w }
-}
-
-/// χ − χ_ref, where χ_ref holds p_ref, v_ref, ψ_ref and ψ̇_ref (the yaw error wrapped).
-#[inline]
-pub fn tracking_error(x: &State, r: &RefSample) -> State {
-    let mut e = *x;
-    for i in 0..3 {
-        e[X + i] -= r.p[i];
-        e[VX + i] -= r.v[i];
-    }
-    e[PSI] = wrap_angle(x[PSI] - r.psi);
-    e[DPSI] -= r.dpsi;
-    e
 }
 
 /// Everything a law was designed from, for `hil gains`.
@@ -299,6 +258,7 @@ impl crate::Controller for PaperController {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::tracking::wrap_angle;
 
     #[test]
     fn wrapped_angles_stay_in_minus_pi_to_pi() {

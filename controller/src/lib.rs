@@ -33,6 +33,7 @@ pub mod config;
 pub mod controller;
 pub mod dlqr;
 pub mod eigen;
+pub mod error;
 pub mod fl;
 pub mod gains;
 pub mod law;
@@ -41,11 +42,13 @@ pub mod lqi;
 pub mod lqr;
 pub mod node;
 pub mod riccati;
+pub mod tracking;
 
-/// References live in `hil-common`: the plant process logs them too.
-pub use hil_common::reference;
+/// References live in `hil-reference`: the plant process logs them too.
+pub use hil_reference as reference;
 
 pub use config::{ConfigError, ControllerConfig};
 pub use controller::Controller;
-pub use law::{Command, Design, DesignError, Law, LawKind, PaperController};
+pub use error::DesignError;
+pub use law::{Command, Design, Law, LawKind, PaperController};
 pub use reference::{RefSample, Reference, ReferenceError};

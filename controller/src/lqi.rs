@@ -37,7 +37,7 @@ use hil_plant::{Inputs, Params, State};
 use nalgebra::{DMatrix, DVector};
 
 use crate::config::LqiConfig;
-use crate::law::DesignError;
+use crate::error::DesignError;
 use crate::linearize::{hover_a, hover_b, hover_inputs};
 use crate::riccati::{CareSolution, solve_care};
 
@@ -115,7 +115,7 @@ impl LqiLaw {
         }
     }
 
-    /// U = Ū − K·[e; ξ] for the tracking error `e` (see [`crate::law::tracking_error`]) at
+    /// U = Ū − K·[e; ξ] for the tracking error `e` (see [`crate::tracking::tracking_error`]) at
     /// time `t`, after adding e over the time since the last update to ξ.
     #[inline]
     pub fn inputs(&mut self, t: f64, e: &State) -> Inputs {

@@ -5,7 +5,7 @@ use hil_plant::{Inputs, Params, State};
 use nalgebra::{DMatrix, DVector};
 
 use crate::config::LqrConfig;
-use crate::law::DesignError;
+use crate::error::DesignError;
 use crate::linearize::{hover_a, hover_b, hover_inputs};
 use crate::riccati::{CareSolution, solve_care};
 
@@ -54,7 +54,7 @@ impl LqrLaw {
         }
     }
 
-    /// U = Ū − K·e for the tracking error `e` (see [`crate::law::tracking_error`]).
+    /// U = Ū − K·e for the tracking error `e` (see [`crate::tracking::tracking_error`]).
     #[inline]
     pub fn inputs(&self, e: &State) -> Inputs {
         let mut u = self.u_bar;

@@ -14,28 +14,34 @@
 
 use std::time::Duration;
 
-use hil_common::alloc_count;
-use hil_common::clock::monotonic_ns;
-use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
-use hil_common::flight_channels::StepFigures;
-use hil_common::freshness::Freshness;
-use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{IpcError, IpcOptions, join_domain};
-use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
-use hil_common::log_writer::{LogOptions, RowSink, spawn_for};
-use hil_common::messages::{BadSample, RotorCommand, State as StateMsg, flags, new_session};
-use hil_common::pacer::DEFAULT_SPIN_MARGIN_NS;
-use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
-use hil_common::recording::Recording;
-use hil_common::report::{ProcessFigures, histogram_map};
-use hil_common::rt::{self, RtError, RtRequest};
-use hil_common::runlog::{RunLogError, RunRow};
-use hil_common::shutdown::Shutdown;
-use hil_common::sync::SyncMode;
-use hil_common::timing::Timing;
-use hil_common::topics::Topics;
-use hil_common::waiting::{Schedule, Waited, wait_for_due};
+use hil_link::ipc::{IpcError, IpcOptions};
+use hil_link::link::{Link, LinkError, Transport};
+use hil_link::messages::{RotorCommand, State as StateMsg, flags, new_session};
+use hil_link::topics::Topics;
+use hil_link::waiting::{Schedule, Waited, wait_for_due};
+use hil_loop::alloc_count;
+use hil_loop::clock::monotonic_ns;
+use hil_loop::freshness::Freshness;
+use hil_loop::histogram::LatencyHistogram;
+use hil_loop::pacer::DEFAULT_SPIN_MARGIN_NS;
+use hil_loop::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
+use hil_loop::rt::{self, RtError, RtRequest};
+use hil_loop::shutdown::Shutdown;
+use hil_loop::sync::SyncMode;
+use hil_loop::timing::Timing;
+use hil_record::events::{EventSink, LoopEvent, Status};
+use hil_record::flight_channels::StepFigures;
+use hil_record::log_writer::{LogOptions, RowSink};
+use hil_record::recording::Recording;
+use hil_record::report::{ProcessFigures, histogram_map};
+use hil_record::runlog::{RunLogError, RunRow};
 use thiserror::Error;
+
+use hil_node::connect::{ConnectError, ControllerSide, OnLink, connect};
+use hil_node::figures::{LoopMeter, LoopTimes, allocations as allocations_of};
+use hil_node::peer::{PeerSequence, PeerWait, RefusedFrames, Seen, wait_for_peer};
+use hil_node::recorder::Recorder;
+use hil_node::status::StatusTimer;
 
 use crate::Controller;
 
@@ -91,7 +97,16 @@ pub enum ControllerNodeError {
     PlantLost { silent_s: f64, last_step: u64 },
 }
 
-impl hil_common::ipc::ContractBreach for ControllerNodeError {
+impl From<ConnectError> for ControllerNodeError {
+    fn from(e: ConnectError) -> Self {
+        match e {
+            ConnectError::Ipc(e) => Self::Ipc(e),
+            ConnectError::Link(e) => Self::Link(e),
+        }
+    }
+}
+
+impl hil_link::ipc::ContractBreach for ControllerNodeError {
     fn breaks_contract(&self) -> bool {
         match self {
             ControllerNodeError::Ipc(e) => e.breaks_contract(),
@@ -111,19 +126,14 @@ pub struct ControllerReport {
     pub log_rows: Option<u64>,
 }
 
-const EVENT_RING: usize = 1024;
-/// Rows the log ring holds: seconds of a 1 kHz loop, so the writer may fall far behind.
-const LOG_RING_ROWS: usize = 60_000;
-
 #[derive(Debug, Default)]
 struct Counters {
     rejected: u64,
-    /// The link's refused frames already told as events.
-    refused_frames: u64,
+    /// The link's refused frames, told as events.
+    refused: RefusedFrames,
     stale: u64,
-    dropped: u64,
-    plant_session: u64,
-    last_state_seq: Option<u64>,
+    /// The plant's States by session and sequence number.
+    peer: PeerSequence,
 }
 
 impl Counters {
@@ -148,26 +158,15 @@ impl Counters {
             });
             return false;
         }
-        if s.session != self.plant_session {
-            if self.last_state_seq.is_some() {
-                events.emit(LoopEvent::PeerRestarted { peer: "plant" });
-            }
-            self.plant_session = s.session;
-            self.last_state_seq = None;
+        if self.peer.see(s.session, s.seq, "plant", events) == Seen::Replayed {
+            // A replay (history on reconnect) or a rogue publisher: not news.
+            self.stale += 1;
+            events.emit(LoopEvent::Stale {
+                what: "State",
+                total: self.stale,
+            });
+            return false;
         }
-        if let Some(last) = self.last_state_seq {
-            if s.seq <= last {
-                // A replay (history on reconnect) or a rogue publisher: not news.
-                self.stale += 1;
-                events.emit(LoopEvent::Stale {
-                    what: "State",
-                    total: self.stale,
-                });
-                return false;
-            }
-            self.dropped += s.seq - last - 1;
-        }
-        self.last_state_seq = Some(s.seq);
         true
     }
 }
@@ -185,9 +184,7 @@ struct Loop<'a, C: Controller, L: Link<RotorCommand, StateMsg>> {
     compute: LatencyHistogram,
     /// Without a pacer (lockstep, triggered): State published → read, between answers, read →
     /// sent.
-    wake_late: LatencyHistogram,
-    period: LatencyHistogram,
-    step_time: LatencyHistogram,
+    times: LoopTimes,
     last_answer_ns: Option<u64>,
     last_sim_time: f64,
     /// Fresh States: late ticks, gaps, and when the last one was read.
@@ -197,7 +194,7 @@ struct Loop<'a, C: Controller, L: Link<RotorCommand, StateMsg>> {
     last_step: u64,
     lost: bool,
     lost_count: u64,
-    next_status_ns: u64,
+    status: StatusTimer,
 }
 
 /// Runs the controller process until the plant ends the run, a signal arrives or the plant is
@@ -207,41 +204,31 @@ pub fn run<C: Controller>(
     opts: &ControllerNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
-    match &opts.transport {
-        Transport::Iceoryx2 => {
-            // `_domain` outlives the node (moved into the link, dropped in `run_on`).
-            let (_domain, node) =
-                join_domain("controller", &opts.topics.run_id.to_string(), &opts.ipc)?;
-            let t = &opts.topics;
-            let link = IpcLink::open(
-                node,
-                (&t.rotor_cmd(), &t.rotor_cmd_event()),
-                (&t.state(), &t.state_event()),
-            )?;
-            run_on(link, ctl, opts, shutdown)
-        }
-        Transport::Udp { plant, controller } => {
-            run_on(SocketLink::udp(*controller, *plant)?, ctl, opts, shutdown)
-        }
-        Transport::Uds { plant, controller } => run_on(
-            SocketLink::uds(controller.clone(), plant.clone())?,
+    connect::<ControllerSide, _>(
+        "controller",
+        &opts.transport,
+        &opts.topics,
+        &opts.ipc,
+        opts.sync == SyncMode::Lockstep,
+        OnControllerLink {
             ctl,
             opts,
             shutdown,
-        ),
-        #[cfg(feature = "zenoh")]
-        Transport::Zenoh(ends) => {
-            let t = &opts.topics;
-            let link = hil_common::zenoh_link::ZenohLink::open(
-                &ends.for_role("controller"),
-                &t.rotor_cmd(),
-                &t.state(),
-                opts.sync == SyncMode::Lockstep,
-            )?;
-            run_on(link, ctl, opts, shutdown)
-        }
-        #[cfg(not(feature = "zenoh"))]
-        Transport::Zenoh(_) => Err(LinkError::ZenohNotBuilt.into()),
+        },
+    )?
+}
+
+/// The controller's loop, handed whichever link the transport gave.
+struct OnControllerLink<'a, C: Controller> {
+    ctl: &'a mut C,
+    opts: &'a ControllerNodeOptions,
+    shutdown: &'a Shutdown,
+}
+
+impl<C: Controller> OnLink<RotorCommand, StateMsg> for OnControllerLink<'_, C> {
+    type Output = Result<ControllerReport, ControllerNodeError>;
+    fn on<L: Link<RotorCommand, StateMsg>>(self, link: L) -> Self::Output {
+        run_on(link, self.ctl, self.opts, self.shutdown)
     }
 }
 
@@ -252,16 +239,13 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
     opts: &ControllerNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
-    let (events, logger) = spawn_logger("controller", EVENT_RING);
-    let (rows, writer) = match spawn_for(opts.log.as_ref(), opts.recording.as_ref(), LOG_RING_ROWS)?
-    {
-        Some((mut sink, writer)) => {
-            // Lockstep has no deadline: wait for the writer rather than lose a row.
-            sink.wait_when_full(opts.sync == SyncMode::Lockstep);
-            (Some(sink), Some(writer))
-        }
-        None => (None, None),
-    };
+    // Lockstep has no deadline: wait for the writer rather than lose a row.
+    let (recorder, events, rows) = Recorder::start(
+        "controller",
+        opts.log.as_ref(),
+        opts.recording.as_ref(),
+        opts.sync == SyncMode::Lockstep,
+    )?;
     let mut lp = Loop {
         ctl,
         opts,
@@ -273,9 +257,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         session: new_session(),
         seq: 0,
         compute: LatencyHistogram::new(),
-        wake_late: LatencyHistogram::new(),
-        period: LatencyHistogram::new(),
-        step_time: LatencyHistogram::new(),
+        times: LoopTimes::default(),
         last_answer_ns: None,
         last_sim_time: f64::NAN,
         states: Freshness::new(),
@@ -283,7 +265,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         last_step: 0,
         lost: false,
         lost_count: 0,
-        next_status_ns: 0,
+        status: StatusTimer::default(),
     };
     let waited = lp.wait_for_plant()?;
     if waited {
@@ -292,7 +274,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
     let grant = rt::apply(&opts.rt)?;
     grant.log();
     let mut pacer = Pacer::new(PacerConfig::new(opts.timing.control_period_ns(), opts.wait))?;
-    let switches_before = hil_common::clock::thread_context_switches();
+    let meter = LoopMeter::start();
     let outcome = if waited {
         lp.waiting_since_ns = monotonic_ns();
         match opts.sync {
@@ -303,14 +285,11 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         Ok(("signal", None))
     };
     let (ended, allocations) = outcome?;
-    let events = logger.finish();
+    let recorded = recorder.finish(&lp.events, lp.rows.take(), ended)?;
     let paced = opts.sync == SyncMode::Free;
     let ps = pacer.stats();
-    let (wake, period, step) = if paced {
-        (&ps.wake_late, &ps.period, &ps.step)
-    } else {
-        (&lp.wake_late, &lp.period, &lp.step_time)
-    };
+    let (wake, period, step) = lp.times.pick(paced, ps);
+    let (loop_allocations, ipc_allocations) = allocations_of(allocations);
     let process = ProcessFigures {
         pid: std::process::id(),
         sync: opts.sync.to_string(),
@@ -331,21 +310,16 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         longest_gap_ns: lp.states.longest_gap(monotonic_ns()),
         lost_timeout_ns: opts.state_timeout.as_nanos() as u64,
         peer_lost: Some(lp.lost_count),
-        events,
+        events: recorded.events,
         rejected_samples: lp.c.rejected + lp.link.refused(),
-        dropped_samples: lp.c.dropped,
+        dropped_samples: lp.c.peer.dropped(),
         failsafe_entries: None,
         failsafe_exits: None,
         longest_failsafe_ns: None,
-        loop_allocations: allocations.filter(|_| alloc_count::installed()),
-        ipc_allocations: allocations
-            .filter(|_| alloc_count::installed())
-            .map(|_| alloc_count::ipc_allocations()),
-        context_switches: {
-            let after = hil_common::clock::thread_context_switches();
-            (after.0 - switches_before.0, after.1 - switches_before.1)
-        },
-        dropped_log_rows: lp.events.dropped() + lp.rows.as_ref().map_or(0, RowSink::dropped),
+        loop_allocations,
+        ipc_allocations,
+        context_switches: meter.context_switches(),
+        dropped_log_rows: recorded.dropped_rows,
         rt: grant.items.clone(),
         ended: ended.into(),
         transport: lp.link.transport().into(),
@@ -358,53 +332,38 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
                 ("step_ns", step),
             ])
         }),
-        recording: None,
+        recording: recorded.recording,
     };
     let last_sim_time = lp.last_sim_time;
-    drop(lp.rows.take());
     drop(lp);
     drop(grant);
-    let log_end = writer
-        .map(|w| w.finish_all(&process.ended, process.dropped_log_rows))
-        .transpose()?;
-    let mut process = process;
-    process.recording = log_end.as_ref().and_then(|e| e.recording.clone());
-    let log_rows = log_end.and_then(|e| e.csv_rows);
     Ok(ControllerReport {
         process,
         last_sim_time,
-        log_rows,
+        log_rows: recorded.log_rows,
     })
 }
 
 impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
     /// Waits until a plant publishes States; false if a signal came first.
     fn wait_for_plant(&mut self) -> Result<bool, ControllerNodeError> {
-        let start = monotonic_ns();
-        let mut told = false;
-        while !self.link.peer_present() {
-            if self.shutdown.requested() {
-                return Ok(false);
-            }
-            let waited = (monotonic_ns() - start) as f64 / 1e9;
-            if waited > self.opts.peer_timeout.as_secs_f64() {
-                return Err(ControllerNodeError::NoPlant {
-                    waited,
-                    topic: self.opts.topics.state(),
-                    run_id: self.opts.topics.run_id.to_string(),
-                });
-            }
-            if !told {
-                tracing::info!(
-                    "controller: waiting for the plant on `{}` (up to {:.0} s)",
-                    self.opts.topics.state(),
-                    self.opts.peer_timeout.as_secs_f64()
-                );
-                told = true;
-            }
-            std::thread::sleep(Duration::from_millis(2));
+        let topic = self.opts.topics.state();
+        match wait_for_peer(
+            &self.link,
+            self.shutdown,
+            self.opts.peer_timeout,
+            "controller",
+            "plant",
+            &topic,
+        ) {
+            PeerWait::Present => Ok(true),
+            PeerWait::Signal => Ok(false),
+            PeerWait::TimedOut { waited_s } => Err(ControllerNodeError::NoPlant {
+                waited: waited_s,
+                topic,
+                run_id: self.opts.topics.run_id.to_string(),
+            }),
         }
-        Ok(true)
     }
 
     /// Computes and sends the command answering `s`, read at `read_ns`.
@@ -514,24 +473,17 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
     /// one event, counted with the rejected samples.
     #[inline]
     fn frames_refused(&mut self) {
-        let refused = self.link.refused();
-        if refused > self.c.refused_frames {
-            self.c.refused_frames = refused;
-            self.events.emit(LoopEvent::Rejected {
-                what: "frame",
-                why: BadSample::NotAFrame,
-                total: self.c.rejected + refused,
-            });
-        }
+        self.c
+            .refused
+            .tell(&self.link, self.c.rejected, &mut self.events);
     }
 
-    /// Every [`STATUS_EVERY_NS`]: the loop's figures so far, for whoever watches the events.
+    /// Every 100 ms ([`StatusTimer`]): the loop's figures so far, for whoever watches the events.
     #[inline]
     fn status(&mut self, now: u64, overruns: u64) {
-        if now < self.next_status_ns {
+        if !self.status.due(now) {
             return;
         }
-        self.next_status_ns = now + STATUS_EVERY_NS;
         self.frames_refused();
         self.events.emit(LoopEvent::Status(Status {
             sim_time: self.last_sim_time,
@@ -638,12 +590,14 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             if s.flags & flags::REQUEST != 0 && fresh {
                 // Answer first: the bookkeeping is off the plant's critical path.
                 self.answer(&s, read_ns)?;
-                self.wake_late.record(read_ns.saturating_sub(s.publish_ns));
+                self.times
+                    .wake_late
+                    .record(read_ns.saturating_sub(s.publish_ns));
                 if let Some(prev) = self.last_answer_ns {
-                    self.period.record(read_ns - prev);
+                    self.times.period.record(read_ns - prev);
                 }
                 self.last_answer_ns = Some(read_ns);
-                self.step_time.record(monotonic_ns() - read_ns);
+                self.times.step.record(monotonic_ns() - read_ns);
             } else if !fresh {
                 self.too_old();
             }
@@ -717,8 +671,8 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
 }
 
 /// The default state timeout: the free and triggered loops' watchdog
-/// ([`hil_common::sync::default_lost_timeout`]), so the controller's "plant lost" follows the
+/// ([`hil_loop::sync::default_lost_timeout`]), so the controller's "plant lost" follows the
 /// same rule as the plant's failsafe.
 pub fn default_state_timeout(timing: &Timing) -> Duration {
-    hil_common::sync::default_lost_timeout(timing.control_period_ns())
+    hil_loop::sync::default_lost_timeout(timing.control_period_ns())
 }

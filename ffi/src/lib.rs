@@ -10,11 +10,11 @@ use std::ffi::{CStr, CString, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::time::Duration;
 
-use hil_common::clock::monotonic_ns;
-use hil_common::ipc::{DomainGuard, IpcOptions, join_domain};
-use hil_common::link::{IpcLink, Link};
-use hil_common::messages::{RotorCommand, State, flags, new_session};
-use hil_common::topics::{RunId, Topics};
+use hil_link::ipc::{DomainGuard, IpcOptions, join_domain};
+use hil_link::link::{IpcLink, Link};
+use hil_link::messages::{RotorCommand, State, flags, new_session};
+use hil_link::topics::{RunId, Topics};
+use hil_loop::clock::monotonic_ns;
 
 /// An open controller link. Its fields drop in order: the ports and the node, then the domain
 /// guard (which removes the domain's last file once no node is left).
@@ -77,10 +77,10 @@ fn open(
     let run_id: RunId = cstr(run_id, "run_id")?
         .unwrap_or("default")
         .parse()
-        .map_err(|e: hil_common::topics::BadRunId| e.to_string())?;
+        .map_err(|e: hil_link::topics::BadRunId| e.to_string())?;
     let ipc = IpcOptions {
         prefix: cstr(prefix, "iox2_prefix")?
-            .unwrap_or(hil_common::ipc::DEFAULT_PREFIX)
+            .unwrap_or(hil_link::ipc::DEFAULT_PREFIX)
             .to_owned(),
         root: cstr(root, "iox2_root")?
             .filter(|r| !r.is_empty())

@@ -20,6 +20,7 @@
 //! assert!(plant.state()[hil_plant::state::Z].abs() < 1e-9);
 //! ```
 
+pub mod body;
 pub mod disturbance;
 pub mod gust;
 pub mod mixer;
@@ -29,8 +30,8 @@ pub mod params;
 pub mod plant;
 pub mod sensor;
 
-/// The state layout is shared with every process, so it lives in `hil-common`.
-pub use hil_common::state;
+/// The state layout is shared with every process, so it lives with the messages in `hil-link`.
+pub use hil_link::state;
 
 pub use disturbance::{Disturbance, DisturbanceConfig};
 pub use mixer::Mixer;

@@ -14,32 +14,39 @@
 use std::str::FromStr;
 use std::time::Duration;
 
-use hil_common::alloc_count;
-use hil_common::clock::monotonic_ns;
-use hil_common::events::{EventSink, LoopEvent, STATUS_EVERY_NS, Status, spawn_logger};
-use hil_common::flight_channels::StepFigures;
-use hil_common::flight_stats::FlightStats;
-use hil_common::freshness::Freshness;
-use hil_common::histogram::LatencyHistogram;
-use hil_common::ipc::{IpcError, IpcOptions, join_domain};
-use hil_common::link::{IpcLink, Link, LinkError, SocketLink, Transport};
-pub use hil_common::log_writer::LogOptions;
-use hil_common::log_writer::{RowSink, spawn_for};
-use hil_common::messages::{BadSample, RotorCommand, State as StateMsg, flags, new_session};
-use hil_common::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
-use hil_common::recording::Recording;
-use hil_common::reference::{RefSample, Reference};
-use hil_common::report::{FlightSummary, ProcessFigures, histogram_map};
-use hil_common::rt::{self, RtError, RtRequest};
-use hil_common::runlog::RunLogError;
-use hil_common::shutdown::Shutdown;
-use hil_common::sync::SyncMode;
-use hil_common::timing::Timing;
-use hil_common::topics::Topics;
-use hil_common::waiting::{Waited, wait_for};
+use hil_link::ipc::{IpcError, IpcOptions};
+use hil_link::link::{Link, LinkError, Transport};
+use hil_link::messages::{RotorCommand, State as StateMsg, flags, new_session};
+use hil_link::topics::Topics;
+use hil_link::waiting::{Waited, wait_for};
+use hil_loop::alloc_count;
+use hil_loop::clock::monotonic_ns;
+use hil_loop::freshness::Freshness;
+use hil_loop::histogram::LatencyHistogram;
+use hil_loop::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
+use hil_loop::rt::{self, RtError, RtRequest};
+use hil_loop::shutdown::Shutdown;
+use hil_loop::sync::SyncMode;
+use hil_loop::timing::Timing;
+use hil_record::events::{EventSink, LoopEvent, Status};
+use hil_record::flight_channels::StepFigures;
+use hil_record::flight_stats::FlightStats;
+pub use hil_record::log_writer::LogOptions;
+use hil_record::log_writer::RowSink;
+use hil_record::recording::Recording;
+use hil_record::report::{FlightSummary, ProcessFigures, histogram_map};
+use hil_record::runlog::RunLogError;
+use hil_reference::{RefSample, Reference};
 use thiserror::Error;
 
-use crate::plant::{Plant, PlantError, PlantOptions};
+use hil_node::connect::{BodySide, ConnectError, OnLink, connect};
+use hil_node::figures::{LoopMeter, LoopTimes, allocations as allocations_of};
+use hil_node::peer::{PeerSequence, PeerWait, RefusedFrames, Seen, wait_for_peer};
+use hil_node::recorder::Recorder;
+use hil_node::status::StatusTimer;
+
+use crate::body;
+use crate::plant::{Plant, PlantError};
 use crate::{Disturbance, Params, state};
 
 /// What the plant does without fresh commands.
@@ -140,7 +147,16 @@ pub enum PlantNodeError {
     },
 }
 
-impl hil_common::ipc::ContractBreach for PlantNodeError {
+impl From<ConnectError> for PlantNodeError {
+    fn from(e: ConnectError) -> Self {
+        match e {
+            ConnectError::Ipc(e) => Self::Ipc(e),
+            ConnectError::Link(e) => Self::Link(e),
+        }
+    }
+}
+
+impl hil_link::ipc::ContractBreach for PlantNodeError {
     fn breaks_contract(&self) -> bool {
         match self {
             PlantNodeError::Ipc(e) => e.breaks_contract(),
@@ -159,9 +175,6 @@ pub struct PlantReport {
     pub log_rows: Option<u64>,
 }
 
-/// Rows the log ring holds: 60 s at 1 kHz, so a writer stalled by the disk loses nothing.
-const LOG_RING_ROWS: usize = 60_000;
-const EVENT_RING: usize = 1024;
 /// How often the unarmed plant republishes State 0 while it waits for the first command.
 const ARMING_REPUBLISH: Duration = Duration::from_millis(10);
 
@@ -169,17 +182,16 @@ const ARMING_REPUBLISH: Duration = Duration::from_millis(10);
 #[derive(Debug, Default)]
 struct Counters {
     rejected: u64,
-    /// The link's refused frames already told as events.
-    refused_frames: u64,
+    /// The link's refused frames, told as events.
+    refused: RefusedFrames,
     stale: u64,
-    dropped: u64,
     failsafe_entries: u64,
     failsafe_exits: u64,
     longest_failsafe_ns: u64,
     /// Fresh commands applied to the body.
     applied: u64,
-    last_cmd_session: u64,
-    last_cmd_seq: Option<u64>,
+    /// The controller's commands by session and sequence number.
+    peer: PeerSequence,
 }
 
 impl Counters {
@@ -221,23 +233,14 @@ impl Counters {
             });
             return false;
         }
-        if c.session != self.last_cmd_session {
-            if self.last_cmd_seq.is_some() {
-                events.emit(LoopEvent::PeerRestarted { peer: "controller" });
-            }
-            self.last_cmd_session = c.session;
-        } else if let Some(last) = self.last_cmd_seq {
-            if c.seq <= last {
-                self.stale += 1;
-                events.emit(LoopEvent::Stale {
-                    what: "RotorCommand (replayed sequence number)",
-                    total: self.stale,
-                });
-                return false;
-            }
-            self.dropped += c.seq - last - 1;
+        if self.peer.see(c.session, c.seq, "controller", events) == Seen::Replayed {
+            self.stale += 1;
+            events.emit(LoopEvent::Stale {
+                what: "RotorCommand (replayed sequence number)",
+                total: self.stale,
+            });
+            return false;
         }
-        self.last_cmd_seq = Some(c.seq);
         true
     }
 }
@@ -258,13 +261,12 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
     /// its language, seen from the plant.
     controller_compute: LatencyHistogram,
     /// Used when no pacer runs (lockstep flat out).
-    period: LatencyHistogram,
-    step_time: LatencyHistogram,
+    times: LoopTimes,
     /// Fresh commands: late ticks, gaps.
     commands: Freshness,
     /// Whether the plant is in failsafe now.
     failsafe: bool,
-    next_status_ns: u64,
+    status: StatusTimer,
     /// For the recording: how late this tick woke, the pacer's overruns so far, and the latency
     /// and the controller's compute of the command applied last.
     tick_late_ns: Option<u64>,
@@ -272,62 +274,28 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
     applied_figures: Option<(u64, u64)>,
 }
 
-/// Records the plant's current step: the flight figures, the log row (if logging) and a
-/// divergence; true if the flight has blown up. Shared by every process that runs a plant.
-#[inline]
-pub fn record_step(
-    plant: &Plant,
-    r: &RefSample,
-    stats: &mut FlightStats,
-    rows: Option<&mut RowSink>,
-) -> bool {
-    let t = plant.time();
-    stats.record(t, plant.state(), r, plant.rotor_speeds());
-    if let Some(rows) = rows {
-        rows.push(plant.steps(), plant.log_row(r));
-    }
-    if plant.has_diverged() {
-        stats.diverged(t);
-        return true;
-    }
-    false
-}
-
 /// Runs the plant process until the flight ends, a signal arrives or the peer fails.
 pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, PlantNodeError> {
-    match &opts.transport {
-        Transport::Iceoryx2 => {
-            // `_domain` outlives the node (moved into the link, dropped in `run_on`).
-            let (_domain, node) = join_domain("plant", &opts.topics.run_id.to_string(), &opts.ipc)?;
-            let t = &opts.topics;
-            let link = IpcLink::open(
-                node,
-                (&t.state(), &t.state_event()),
-                (&t.rotor_cmd(), &t.rotor_cmd_event()),
-            )?;
-            run_on(link, opts, shutdown)
-        }
-        Transport::Udp { plant, controller } => {
-            run_on(SocketLink::udp(*plant, *controller)?, opts, shutdown)
-        }
-        Transport::Uds { plant, controller } => run_on(
-            SocketLink::uds(plant.clone(), controller.clone())?,
-            opts,
-            shutdown,
-        ),
-        #[cfg(feature = "zenoh")]
-        Transport::Zenoh(ends) => {
-            let t = &opts.topics;
-            let link = hil_common::zenoh_link::ZenohLink::open(
-                &ends.for_role("plant"),
-                &t.state(),
-                &t.rotor_cmd(),
-                opts.sync == SyncMode::Lockstep,
-            )?;
-            run_on(link, opts, shutdown)
-        }
-        #[cfg(not(feature = "zenoh"))]
-        Transport::Zenoh(_) => Err(LinkError::ZenohNotBuilt.into()),
+    connect::<BodySide, _>(
+        "plant",
+        &opts.transport,
+        &opts.topics,
+        &opts.ipc,
+        opts.sync == SyncMode::Lockstep,
+        OnPlantLink { opts, shutdown },
+    )?
+}
+
+/// The plant's loop, handed whichever link the transport gave.
+struct OnPlantLink<'a> {
+    opts: &'a PlantNodeOptions,
+    shutdown: &'a Shutdown,
+}
+
+impl OnLink<StateMsg, RotorCommand> for OnPlantLink<'_> {
+    type Output = Result<PlantReport, PlantNodeError>;
+    fn on<L: Link<StateMsg, RotorCommand>>(self, link: L) -> Self::Output {
+        run_on(link, self.opts, self.shutdown)
     }
 }
 
@@ -337,34 +305,44 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     opts: &PlantNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<PlantReport, PlantNodeError> {
-    let start = opts.reference.start();
-    let plant = Plant::new(
+    let plant = body::at_start(
         opts.params,
-        PlantOptions {
-            dt: opts.timing.dt(),
-            initial: state::at_rest(start.p[0], start.p[1], start.p[2], start.psi),
-            disturbance: opts.disturbance,
-            ground: opts.ground,
-        },
+        opts.disturbance,
+        opts.ground,
+        &opts.reference,
+        &opts.timing,
     )?;
-    let (rows, writer) = match spawn_for(opts.log.as_ref(), opts.recording.as_ref(), LOG_RING_ROWS)?
-    {
-        Some((mut sink, writer)) => {
-            // Flat out, the loop has no deadline to keep and may wait for the writer.
-            sink.wait_when_full(opts.sync == SyncMode::Lockstep && !opts.realtime);
-            (Some(sink), Some(writer))
-        }
-        None => (None, None),
-    };
-    let (events, logger) = spawn_logger("plant", EVENT_RING);
+    // Flat out, the loop has no deadline to keep and may wait for the writer.
+    let flat_out = opts.sync == SyncMode::Lockstep && !opts.realtime;
+    let (recorder, mut events, rows) = Recorder::start(
+        "plant",
+        opts.log.as_ref(),
+        opts.recording.as_ref(),
+        flat_out,
+    )?;
 
-    let waited = wait_for_controller(&link, opts, shutdown)?;
-    if waited.is_none() {
-        tracing::info!("plant: stopped by a signal before the controller came");
-    }
-    let mut events = events;
-    if waited.is_some() {
+    let waited = match wait_for_peer(
+        &link,
+        shutdown,
+        opts.peer_timeout,
+        "plant",
+        "controller",
+        &opts.topics.rotor_cmd(),
+    ) {
+        PeerWait::Present => true,
+        PeerWait::Signal => false,
+        PeerWait::TimedOut { waited_s } => {
+            return Err(PlantNodeError::NoController {
+                waited: waited_s,
+                topic: opts.topics.rotor_cmd(),
+                run_id: opts.topics.run_id.to_string(),
+            });
+        }
+    };
+    if waited {
         events.emit(LoopEvent::PeerFound { peer: "controller" });
+    } else {
+        tracing::info!("plant: stopped by a signal before the controller came");
     }
     let grant = rt::apply(&opts.rt)?;
     grant.log();
@@ -382,19 +360,18 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         seq: 0,
         latency: LatencyHistogram::new(),
         controller_compute: LatencyHistogram::new(),
-        period: LatencyHistogram::new(),
-        step_time: LatencyHistogram::new(),
+        times: LoopTimes::default(),
         commands: Freshness::new(),
         failsafe: false,
-        next_status_ns: 0,
+        status: StatusTimer::default(),
         tick_late_ns: None,
         overruns: None,
         applied_figures: None,
     };
     let mut pacer = Pacer::new(PacerConfig::new(opts.timing.period_ns(), opts.wait))?;
     let started = monotonic_ns();
-    let switches_before = hil_common::clock::thread_context_switches();
-    let (ended, allocations) = if waited.is_none() {
+    let meter = LoopMeter::start();
+    let (ended, allocations) = if !waited {
         ("signal", None)
     } else {
         match opts.sync {
@@ -404,29 +381,19 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     };
     let wall = (monotonic_ns() - started) as f64 / 1e9;
 
-    let dropped_rows = lp.rows.as_ref().map_or(0, RowSink::dropped) + lp.events.dropped();
-    drop(lp.rows.take());
-    // The events first: the last of them still reach the recording.
-    let events = logger.finish();
-    let log_end = writer
-        .map(|w| w.finish_all(ended, dropped_rows))
-        .transpose()?;
-    let log_rows = log_end.as_ref().and_then(|e| e.csv_rows);
+    let recorded = recorder.finish(&lp.events, lp.rows.take(), ended)?;
     let paced = opts.sync != SyncMode::Lockstep || opts.realtime;
     let ps = pacer.stats();
     let steps = lp.plant.steps();
-    let (period, step) = if paced {
-        (&ps.period, &ps.step)
-    } else {
-        (&lp.period, &lp.step_time)
-    };
+    let (wake_late, period, step) = lp.times.pick(paced, ps);
+    let (loop_allocations, ipc_allocations) = allocations_of(allocations);
     let process = ProcessFigures {
         pid: std::process::id(),
         sync: opts.sync.to_string(),
         wait: opts.wait.to_string(),
         steps,
         overruns: ps.overruns,
-        wake_late_ns: ps.wake_late.summary(),
+        wake_late_ns: wake_late.summary(),
         period_ns: period.summary(),
         step_ns: step.summary(),
         compute_ns: None,
@@ -440,21 +407,16 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         longest_gap_ns: lp.commands.longest_gap(monotonic_ns()),
         lost_timeout_ns: opts.cmd_timeout.as_nanos() as u64,
         peer_lost: None,
-        events,
+        events: recorded.events,
         rejected_samples: lp.c.rejected + lp.link.refused(),
-        dropped_samples: lp.c.dropped,
+        dropped_samples: lp.c.peer.dropped(),
         failsafe_entries: Some(lp.c.failsafe_entries),
         failsafe_exits: Some(lp.c.failsafe_exits),
         longest_failsafe_ns: Some(lp.c.longest_failsafe_ns),
-        loop_allocations: allocations.filter(|_| alloc_count::installed()),
-        ipc_allocations: allocations
-            .filter(|_| alloc_count::installed())
-            .map(|_| alloc_count::ipc_allocations()),
-        context_switches: {
-            let after = hil_common::clock::thread_context_switches();
-            (after.0 - switches_before.0, after.1 - switches_before.1)
-        },
-        dropped_log_rows: dropped_rows,
+        loop_allocations,
+        ipc_allocations,
+        context_switches: meter.context_switches(),
+        dropped_log_rows: recorded.dropped_rows,
         rt: grant.items.clone(),
         ended: ended.into(),
         transport: lp.link.transport().into(),
@@ -463,64 +425,29 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
                 ("latency_ns", &lp.latency),
                 ("controller_compute_ns", &lp.controller_compute),
                 ("gap_ns", lp.commands.gaps()),
-                ("wake_late_ns", &ps.wake_late),
+                ("wake_late_ns", wake_late),
                 ("period_ns", period),
                 ("step_ns", step),
             ])
         }),
-        recording: log_end.and_then(|e| e.recording),
+        recording: recorded.recording,
     };
-    let summary = FlightSummary {
-        law: opts.law.clone(),
-        reference: opts.reference.name().to_owned(),
-        duration_s: opts.timing.duration_s,
-        plant_rate_hz: opts.timing.plant_rate_hz,
-        control_rate_hz: opts.timing.control_rate_hz,
-        steps,
-        figures: lp.stats.figures(),
-        steps_per_s: steps as f64 / wall,
-        loop_wall_time_s: wall,
-    };
+    let summary = body::summary(
+        opts.law.clone(),
+        opts.reference.name().to_owned(),
+        &opts.timing,
+        opts.timing.control_rate_hz,
+        &lp.plant,
+        &lp.stats,
+        wall,
+    );
     drop(lp);
     drop(grant);
     Ok(PlantReport {
         summary,
         process,
-        log_rows,
+        log_rows: recorded.log_rows,
     })
-}
-
-/// Waits until a controller publishes commands on this run; `None` if a signal came first.
-fn wait_for_controller<L: Link<StateMsg, RotorCommand>>(
-    link: &L,
-    opts: &PlantNodeOptions,
-    shutdown: &Shutdown,
-) -> Result<Option<()>, PlantNodeError> {
-    let start = monotonic_ns();
-    let mut told = false;
-    while !link.peer_present() {
-        if shutdown.requested() {
-            return Ok(None);
-        }
-        let waited = (monotonic_ns() - start) as f64 / 1e9;
-        if waited > opts.peer_timeout.as_secs_f64() {
-            return Err(PlantNodeError::NoController {
-                waited,
-                topic: opts.topics.rotor_cmd(),
-                run_id: opts.topics.run_id.to_string(),
-            });
-        }
-        if !told {
-            tracing::info!(
-                "plant: waiting for the controller on `{}` (up to {:.0} s)",
-                opts.topics.rotor_cmd(),
-                opts.peer_timeout.as_secs_f64()
-            );
-            told = true;
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    Ok(Some(()))
 }
 
 impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
@@ -586,24 +513,17 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     /// one event, counted with the rejected samples.
     #[inline]
     fn frames_refused(&mut self) {
-        let refused = self.link.refused();
-        if refused > self.c.refused_frames {
-            self.c.refused_frames = refused;
-            self.events.emit(LoopEvent::Rejected {
-                what: "frame",
-                why: BadSample::NotAFrame,
-                total: self.c.rejected + refused,
-            });
-        }
+        self.c
+            .refused
+            .tell(&self.link, self.c.rejected, &mut self.events);
     }
 
-    /// Every [`STATUS_EVERY_NS`]: the loop's figures so far, for whoever watches the events.
+    /// Every 100 ms ([`StatusTimer`]): the loop's figures so far, for whoever watches the events.
     #[inline]
     fn status(&mut self, now: u64, overruns: u64) {
-        if now < self.next_status_ns {
+        if !self.status.due(now) {
             return;
         }
-        self.next_status_ns = now + STATUS_EVERY_NS;
         self.frames_refused();
         let x = self.plant.state();
         self.events.emit(LoopEvent::Status(Status {
@@ -647,7 +567,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 },
             );
         }
-        record_step(&self.plant, r, &mut self.stats, self.rows.as_mut())
+        body::record_step(&self.plant, r, &mut self.stats, self.rows.as_mut())
     }
 
     /// The lockstep loop. Returns how it ended and the loop's allocations.
@@ -682,7 +602,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             let seq = self.publish(0)?;
             // Bookkeeping while the controller computes, off the round trip's critical path.
             if let Some(prev) = last_start {
-                self.period.record(iter_start - prev);
+                self.times.period.record(iter_start - prev);
             }
             last_start = Some(iter_start);
             let r = self.opts.reference.sample(self.plant.time());
@@ -728,7 +648,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             let overruns = pacer.as_deref().map_or(0, |p| p.stats().overruns);
             self.status(iter_start, overruns);
             self.plant.step();
-            self.step_time.record(monotonic_ns() - iter_start);
+            self.times.step.record(monotonic_ns() - iter_start);
             if let Some(p) = pacer.as_deref_mut() {
                 p.finish_step();
             }

@@ -318,8 +318,8 @@ impl Plant {
 
     /// The run-log row of the current step, against the reference `r` sampled at its time.
     #[inline]
-    pub fn log_row(&self, r: &hil_common::reference::RefSample) -> hil_common::runlog::RunRow {
-        hil_common::runlog::RunRow {
+    pub fn log_row(&self, r: &hil_reference::RefSample) -> hil_record::runlog::RunRow {
+        hil_record::runlog::RunRow {
             t: self.time(),
             state: self.state,
             reference: [r.p[0], r.p[1], r.p[2], r.psi],

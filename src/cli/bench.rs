@@ -7,7 +7,7 @@ use clap::Args;
 use hil_bench::case::{ExternalCmd, matrix, with_bridge, with_external};
 use hil_bench::runner::RunOptions;
 use hil_bench::{BenchOptions, report};
-use hil_common::ipc::IpcOptions;
+use hil_link::ipc::IpcOptions;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{Failure, input, runtime};

@@ -5,16 +5,17 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use hil_bridge::betaflight::fly::{BetaflightFigures, BetaflightOptions};
-use hil_bridge::betaflight::pilot::PilotSpec;
 use hil_bridge::codec::Protocol;
 use hil_bridge::frames::Origin;
 use hil_bridge::node::{self, BridgeOptions};
-use hil_bridge::vehicle::{self, VehicleOptions};
 use hil_bridge::wire::WireError;
-use hil_common::shutdown::Shutdown;
-use hil_common::sync::SyncMode;
+use hil_loop::shutdown::Shutdown;
+use hil_loop::sync::SyncMode;
 use hil_plant::node::LogOptions;
+use hil_vehicle::betaflight::options::BetaflightOptions;
+use hil_vehicle::betaflight::pilot::PilotSpec;
+use hil_vehicle::betaflight::report::BetaflightFigures;
+use hil_vehicle::{self as vehicle, VehicleOptions};
 
 use super::flight_args::FlightArgs;
 use super::process_args::{
@@ -35,7 +36,7 @@ pub enum ProtocolArg {
 
 impl ProtocolArg {
     /// The codec of a MAVLink or ArduPilot wire (Betaflight's is not one codec, see
-    /// `hil_bridge::betaflight`).
+    /// `hil_vehicle::betaflight`).
     fn codec(self) -> Protocol {
         match self {
             ProtocolArg::Mavlink | ProtocolArg::Betaflight => Protocol::Mavlink,
@@ -141,7 +142,7 @@ pub fn run_bridge(args: BridgeArgs) -> Result<String, Failure> {
     let control_rate = flight.timing.control_rate_hz;
     let cmd_timeout = args.cmd_timeout.unwrap_or(match sync {
         SyncMode::Lockstep => Duration::from_millis(100),
-        _ => hil_common::sync::default_lost_timeout(flight.timing.control_period_ns()),
+        _ => hil_loop::sync::default_lost_timeout(flight.timing.control_period_ns()),
     });
     let opts = BridgeOptions {
         topics: args.domain.topics(),
@@ -323,7 +324,7 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
     };
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = vehicle::run(&opts, &shutdown).map_err(|e| match e {
-        hil_bridge::vehicle::VehicleError::Wire(w) => link_failure(w),
+        hil_vehicle::VehicleError::Wire(w) => link_failure(w),
         other => runtime(other),
     })?;
     if args.json {

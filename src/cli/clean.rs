@@ -2,7 +2,7 @@
 
 use anyhow::anyhow;
 use clap::Args;
-use hil_common::ipc::{
+use hil_link::ipc::{
     DEFAULT_PREFIX, IpcOptions, NodeInfo, domain_files, remove_domain_if_empty,
     remove_stale_resources,
 };

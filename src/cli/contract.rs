@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 
 use clap::Args;
-use hil_common::contract::{Contract, Message};
+use hil_link::contract::{Contract, Message};
 
 use super::process_args::DomainArgs;
 use super::{Failure, input};
@@ -28,7 +28,7 @@ pub struct ContractArgs {
 pub fn run(args: ContractArgs) -> Result<(), Failure> {
     let ipc = args.domain.ipc();
     ipc.config().map_err(input)?;
-    let c = Contract::new(&args.domain.topics(), &ipc);
+    let c = Contract::new(&args.domain.topics(), &ipc.prefix, ipc.root.as_deref());
     if args.json {
         super::stdout::json(&c)
     } else {
@@ -77,7 +77,7 @@ fn text(c: &Contract) -> String {
         let _ = writeln!(s, "  {name:<12} {bit:#06x}");
     }
     let t = &c.topics;
-    let pub_sub = |p: &hil_common::contract::PubSubSettings| {
+    let pub_sub = |p: &hil_link::contract::PubSubSettings| {
         format!(
             "history {}, buffer {}, borrowed {}, publishers {}, subscribers {}, nodes {}, safe \
              overflow {}",
@@ -90,7 +90,7 @@ fn text(c: &Contract) -> String {
             p.enable_safe_overflow
         )
     };
-    let event = |e: &hil_common::contract::EventSettings| {
+    let event = |e: &hil_link::contract::EventSettings| {
         format!(
             "notifiers {}, listeners {}, nodes {}, largest event id {}",
             e.max_notifiers, e.max_listeners, e.max_nodes, e.event_id_max_value

@@ -6,10 +6,10 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{Args, CommandFactory, FromArgMatches, Parser};
-use hil_common::log_writer::LogOptions;
-use hil_common::shutdown::Shutdown;
 use hil_controller::Controller;
 use hil_controller::node::{self, ControllerNodeOptions, default_state_timeout};
+use hil_loop::shutdown::Shutdown;
+use hil_record::log_writer::LogOptions;
 
 use super::flight_args::{CourseArgs, LawArg};
 use super::process_args::{EventsArgs, RecordArgs, RtArgs, RunArgs, recording_meta, seconds};

@@ -76,7 +76,7 @@ pub fn init_logging() {
 /// anything else a failure while running.
 fn node_failure<E>(e: E) -> Failure
 where
-    E: std::error::Error + Send + Sync + 'static + hil_common::ipc::ContractBreach,
+    E: std::error::Error + Send + Sync + 'static + hil_link::ipc::ContractBreach,
 {
     if e.breaks_contract() {
         input(e)
@@ -119,11 +119,11 @@ pub(crate) fn process(
     events.open(role)?;
     match run() {
         Ok(how) => {
-            hil_common::events::record_end(&how, None);
+            hil_record::events::record_end(&how, None);
             Ok(())
         }
         Err(f) => {
-            hil_common::events::record_end(f.how(), Some(f.message()));
+            hil_record::events::record_end(f.how(), Some(f.message()));
             Err(f)
         }
     }

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use hil_common::shutdown::Shutdown;
-use hil_common::sync::SyncMode;
+use hil_loop::shutdown::Shutdown;
+use hil_loop::sync::SyncMode;
 use hil_plant::node::{self, FailsafeMode, LogOptions, PlantNodeOptions};
 
 use super::flight_args::FlightArgs;
@@ -76,7 +76,7 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
     let cmd_timeout = match args.cmd_timeout {
         Some(s) => Duration::from_secs_f64(s),
         None if sync == SyncMode::Lockstep => LOCKSTEP_CMD_TIMEOUT,
-        None => hil_common::sync::default_lost_timeout(flight.timing.control_period_ns()),
+        None => hil_loop::sync::default_lost_timeout(flight.timing.control_period_ns()),
     };
     let wait = args.run.pace.wait.into();
     let meta = recording_meta(

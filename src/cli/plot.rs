@@ -29,7 +29,7 @@ pub struct PlotArgs {
 
 pub fn run(args: PlotArgs) -> Result<(), Failure> {
     let rows = if is_mcap_file(&args.log) {
-        let (rows, cut) = hil_common::mcap_log::read_rows(&args.log).map_err(input)?;
+        let (rows, cut) = hil_record::mcap_log::read_rows(&args.log).map_err(input)?;
         if let Some(why) = cut {
             tracing::warn!("{}: {why}", args.log.display());
         }
@@ -48,5 +48,5 @@ fn is_mcap_file(path: &std::path::Path) -> bool {
     let mut head = [0u8; 8];
     std::fs::File::open(path)
         .and_then(|mut f| f.read_exact(&mut head))
-        .is_ok_and(|()| hil_common::mcap_log::is_mcap(&head))
+        .is_ok_and(|()| hil_record::mcap_log::is_mcap(&head))
 }

@@ -6,12 +6,12 @@
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use hil_common::ipc::{DEFAULT_PREFIX, IpcOptions};
-use hil_common::link::{Transport, ZenohEndpoints, parse_zenoh_endpoint};
-use hil_common::pacer::WaitStrategy;
-use hil_common::rt::RtRequest;
-use hil_common::sync::SyncMode;
-use hil_common::topics::{RunId, Topics};
+use hil_link::ipc::{DEFAULT_PREFIX, IpcOptions};
+use hil_link::link::{Transport, ZenohEndpoints, parse_zenoh_endpoint};
+use hil_link::topics::{RunId, Topics};
+use hil_loop::pacer::WaitStrategy;
+use hil_loop::rt::RtRequest;
+use hil_loop::sync::SyncMode;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum SyncArg {
@@ -115,7 +115,7 @@ pub fn refuse_unbuilt_zenoh(t: TransportArg) -> Result<(), super::Failure> {
 
 fn run_id(s: &str) -> Result<RunId, String> {
     s.parse()
-        .map_err(|e: hil_common::topics::BadRunId| e.to_string())
+        .map_err(|e: hil_link::topics::BadRunId| e.to_string())
 }
 
 /// An absolute folder (iceoryx2 creates it when missing), not a file.
@@ -387,14 +387,14 @@ impl RunArgs {
 #[derive(Debug, Clone, Args)]
 pub struct EventsArgs {
     /// Append the process's events here, one JSON object per line (see docs/events.md).
-    #[arg(long, value_name = "FILE.jsonl", env = hil_common::events::EVENTS_ENV, value_parser = super::output_file)]
+    #[arg(long, value_name = "FILE.jsonl", env = hil_record::events::EVENTS_ENV, value_parser = super::output_file)]
     pub events: Option<std::path::PathBuf>,
 }
 
 impl EventsArgs {
     /// Opens the events output of process `role`.
     pub fn open(&self, role: &'static str) -> Result<(), super::Failure> {
-        hil_common::events::init_output(role, self.events.as_deref())
+        hil_record::events::init_output(role, self.events.as_deref())
             .map_err(|e| super::input(anyhow::Error::new(e).context("--events")))
     }
 }
@@ -513,7 +513,7 @@ pub struct RecordArgs {
     pub mcap: Option<std::path::PathBuf>,
     /// Serve the flight live to Foxglove (WebSocket, foxglove.websocket.v1) on ADDR; without a
     /// value 127.0.0.1:8765. Loopback unless another address is given.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = hil_common::foxglove_live::DEFAULT_ADDR, value_parser = listen_addr)]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = hil_record::foxglove_live::DEFAULT_ADDR, value_parser = listen_addr)]
     pub foxglove: Option<std::net::SocketAddr>,
     /// Messages per second per channel of the live view (decimated from the loop's rate).
     #[arg(long, value_name = "HZ", default_value_t = 50.0, value_parser = live_rate, requires = "foxglove", allow_hyphen_values = true)]
@@ -528,16 +528,16 @@ impl RecordArgs {
         role: &str,
         decimate: u64,
         meta: &std::collections::BTreeMap<String, String>,
-    ) -> Result<Option<hil_common::recording::Recording>, super::Failure> {
+    ) -> Result<Option<hil_record::recording::Recording>, super::Failure> {
         let live = self
             .foxglove
-            .map(|addr| hil_common::recording::LiveOptions {
+            .map(|addr| hil_record::recording::LiveOptions {
                 addr,
                 rate_hz: self.foxglove_rate,
             });
-        hil_common::recording::Recording::open(self.mcap.as_deref(), decimate, live, role, meta)
+        hil_record::recording::Recording::open(self.mcap.as_deref(), decimate, live, role, meta)
             .map_err(|e| {
-                let what = if matches!(e, hil_common::recording::RecordingError::Listen { .. }) {
+                let what = if matches!(e, hil_record::recording::RecordingError::Listen { .. }) {
                     "--foxglove"
                 } else {
                     "--mcap"

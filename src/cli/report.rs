@@ -2,9 +2,9 @@
 
 use std::fmt::Write as _;
 
-use hil_common::report::ProcessFigures;
 use hil_controller::node::ControllerReport;
 use hil_plant::node::PlantReport;
+use hil_record::report::ProcessFigures;
 use serde_json::{Value, json};
 
 /// `hil plant --json`: the flight summary of `hil sim` plus `processes.plant`.

@@ -6,12 +6,12 @@ use std::time::Duration;
 
 use anyhow::{Context, anyhow};
 use clap::Args;
-use hil_common::ipc::{Inbox, leave_domain, open_node};
-use hil_common::log_writer::{EndRecord, end_record_path};
-use hil_common::messages::State as StateMsg;
-use hil_common::report::FlightSummary;
-use hil_common::shutdown::Shutdown;
-use hil_common::supervisor::{ChildSpec, Finished, StderrTo, Supervisor};
+use hil_link::ipc::{Inbox, leave_domain, open_node};
+use hil_link::messages::State as StateMsg;
+use hil_loop::shutdown::Shutdown;
+use hil_record::log_writer::{EndRecord, end_record_path};
+use hil_record::report::FlightSummary;
+use hil_supervisor::{ChildSpec, Finished, StderrTo, Supervisor};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 
@@ -156,7 +156,7 @@ pub fn external_env(
 /// The controller column of a program that printed no report of ours: what its events said
 /// (the last status, how it ended), and where it came from.
 pub fn external_figures(f: &Finished, cmd: &ControllerCmd, sync: &str, wait: &str) -> Value {
-    use hil_common::events::EventKind;
+    use hil_record::events::EventKind;
     let mut v = serde_json::json!({
         "pid": f.pid,
         "sync": sync,
@@ -209,7 +209,7 @@ fn common_args(a: &RunCmdArgs) -> Vec<String> {
 /// listens).
 fn zenoh_pair(z: &super::process_args::ZenohArgs) -> (Vec<String>, Vec<String>) {
     let listen = if z.zenoh_listen.is_empty() {
-        vec![hil_common::link::ZENOH_DEFAULT_ENDPOINT.to_owned()]
+        vec![hil_link::link::ZENOH_DEFAULT_ENDPOINT.to_owned()]
     } else {
         z.zenoh_listen.clone()
     };
@@ -428,7 +428,7 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
             &cf,
             cmd,
             args.run.pace.sync_name(),
-            &hil_common::pacer::WaitStrategy::from(args.run.pace.wait).to_string(),
+            &hil_loop::pacer::WaitStrategy::from(args.run.pace.wait).to_string(),
         ) } }),
         ),
         (None, cv) => cv,

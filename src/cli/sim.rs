@@ -6,8 +6,8 @@ use crate::runlog;
 use crate::sim::{self, SimSummary};
 use anyhow::Context;
 use clap::Args;
-use hil_common::flight_channels::{Sample, StepFigures};
-use hil_common::mcap_log::McapLog;
+use hil_record::flight_channels::{Sample, StepFigures};
+use hil_record::mcap_log::McapLog;
 
 use super::flight_args::FlightArgs;
 use super::{Failure, input, runtime};

@@ -2,7 +2,7 @@
 //! and what it cost: kills detected and recovered, steps, overruns, failsafes, memory, files.
 //!
 //! Each victim is killed at a random moment of its period. Everything is judged from the
-//! processes' events ([`hil_common::events`]), never from their human log:
+//! processes' events ([`hil_record::events`]), never from their human log:
 //!
 //! * *detected*: the survivor that watches the victim says so (the plant's or the bridge's
 //!   failsafe, the controller's or the bridge's "peer lost");
@@ -20,11 +20,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use clap::{Args, ValueEnum};
-use hil_common::events::{EventKind, EventRecord, Status};
-use hil_common::ipc::IpcOptions;
-use hil_common::log_writer::{EndRecord, end_record_path};
-use hil_common::shutdown::Shutdown;
-use hil_common::supervisor::{ChildId, ChildSpec, Finished, StderrTo, Supervisor};
+use hil_link::ipc::IpcOptions;
+use hil_loop::shutdown::Shutdown;
+use hil_record::events::{EventKind, EventRecord, Status};
+use hil_record::log_writer::{EndRecord, end_record_path};
+use hil_supervisor::{ChildId, ChildSpec, Finished, StderrTo, Supervisor};
 use serde::Serialize;
 use serde_json::Value;
 
@@ -431,7 +431,7 @@ impl Rig<'_> {
     fn wait_flying(&mut self, since: Instant, limit: Duration) -> Result<f64, String> {
         let who = self.integrator();
         let since_ns =
-            hil_common::clock::monotonic_ns().saturating_sub(since.elapsed().as_nanos() as u64);
+            hil_loop::clock::monotonic_ns().saturating_sub(since.elapsed().as_nanos() as u64);
         let mut why = "no status from the integrator yet".to_owned();
         while since.elapsed() < limit {
             for r in self.roles() {

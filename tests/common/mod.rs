@@ -208,12 +208,12 @@ impl Events {
         ["--events".into(), self.path.display().to_string()]
     }
 
-    pub fn records(&self) -> Vec<hil_common::events::EventRecord> {
-        hil_common::events::read_records(&std::fs::read_to_string(&self.path).unwrap_or_default())
+    pub fn records(&self) -> Vec<hil_record::events::EventRecord> {
+        hil_record::events::read_records(&std::fs::read_to_string(&self.path).unwrap_or_default())
     }
 
     /// The records named `event` so far.
-    pub fn named(&self, event: &str) -> Vec<hil_common::events::EventRecord> {
+    pub fn named(&self, event: &str) -> Vec<hil_record::events::EventRecord> {
         self.records()
             .into_iter()
             .filter(|r| r.kind.name() == event)

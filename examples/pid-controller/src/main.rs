@@ -18,8 +18,7 @@ use hil_plant::{Mixer, Params, RotorSpeeds, State};
 
 /// The counting allocator of the rig: the loop's allocations are reported (and must be 0).
 #[global_allocator]
-static ALLOC: hil_common::alloc_count::CountingAllocator =
-    hil_common::alloc_count::CountingAllocator;
+static ALLOC: hil_loop::alloc_count::CountingAllocator = hil_loop::alloc_count::CountingAllocator;
 
 /// Gains of the outer (position) and inner (attitude) loops: the inner about 7× faster.
 const KP: f64 = 2.0;
