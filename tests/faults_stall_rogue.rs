@@ -345,7 +345,7 @@ const PERIOD_NS: u64 = MS;
 /// The default `--cmd-timeout` and `--state-timeout` of a free rig at 1 kHz: 100 ms.
 const TIMEOUT_NS: u64 = 100 * MS;
 const STALL: Duration = Duration::from_millis(300);
-/// Samples a subscriber holds (`BUFFER` in common/src/ipc.rs); older ones are overwritten.
+/// Samples a subscriber holds (`BUFFER` in crates/link/src/ipc.rs); older ones are overwritten.
 const BUFFER: u64 = 16;
 
 fn free_rig(d: &Domain, run_id: &str) -> (Proc, Proc) {

@@ -1,6 +1,6 @@
 """The paper's reference as the rig computes it: waypoints joined by quintic (minimum-jerk)
 segments, s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, held before the first and after the last (the Rust
-``hil_common::reference``, operation for operation, so that a controller tracking it in Python
+``hil_reference``, operation for operation, so that a controller tracking it in Python
 sees the same numbers)."""
 
 import bisect
