@@ -5,6 +5,7 @@
 use std::time::Instant;
 
 use hil_controller::{DesignError, LawKind, PaperController, Reference};
+use hil_plant::body::BodyOptions;
 use hil_plant::{Plant, PlantError, PlantOptions, state};
 use thiserror::Error;
 
@@ -30,6 +31,21 @@ pub struct Flight {
     pub reference: Reference,
     pub timing: Timing,
     pub config: Config,
+}
+
+impl Flight {
+    /// The body a plant-side process flies on this flight; `ground_by_default`: a floor at z = 0
+    /// unless the configuration says otherwise (the real-time rigs have one, lockstep does not).
+    pub fn body(&self, ground_by_default: bool) -> BodyOptions {
+        BodyOptions {
+            params: self.config.params,
+            disturbance: self.config.disturbance,
+            ground: self.config.ground.unwrap_or(ground_by_default),
+            reference: self.reference.clone(),
+            timing: self.timing,
+            law: self.law.to_string(),
+        }
+    }
 }
 
 #[derive(Debug, Error)]

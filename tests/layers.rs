@@ -38,7 +38,10 @@ fn layers() -> BTreeMap<String, usize> {
             );
         }
     }
-    assert!(!out.is_empty(), "the layers block of docs/DESIGN.md is empty");
+    assert!(
+        !out.is_empty(),
+        "the layers block of docs/DESIGN.md is empty"
+    );
     out
 }
 
@@ -118,7 +121,11 @@ fn every_crate_imports_only_crates_of_the_layers_below_it() {
             }
         }
     }
-    assert!(wrong.is_empty(), "the layering is broken:\n{}", wrong.join("\n"));
+    assert!(
+        wrong.is_empty(),
+        "the layering is broken:\n{}",
+        wrong.join("\n")
+    );
 }
 
 /// One crate's modules: module path → file.
@@ -262,8 +269,7 @@ impl Crate {
         for line in text.lines() {
             let c = code(line);
             let t = c.trim_start();
-            if (t.starts_with("mod ") || t.starts_with("pub mod ")) && t.trim_end().ends_with('{')
-            {
+            if (t.starts_with("mod ") || t.starts_with("pub mod ")) && t.trim_end().ends_with('{') {
                 inline_mod = true;
             }
             if is_root && (t.starts_with("pub use ") || t.starts_with("pub mod ")) {
@@ -398,4 +404,41 @@ fn the_circle_finder_finds_a_circle_through_three_files() {
 fn a_grouped_import_names_each_module_it_takes_from() {
     assert_eq!(names_at("{a::X, b::{Y, Z}, c}"), ["a", "b", "c"]);
     assert_eq!(names_at("law::Command;"), ["law"]);
+}
+
+#[test]
+fn two_files_that_import_each_other_are_found_as_a_circle() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    fs::create_dir_all(src.join("laws")).unwrap();
+    let write = |f: &str, s: &str| fs::write(src.join(f), s).unwrap();
+    write(
+        "lib.rs",
+        "pub mod law;\npub mod laws;\npub use law::DesignError;\n",
+    );
+    // law.rs dispatches to the laws, which take their error from law.rs: the old circle.
+    write(
+        "law.rs",
+        "use crate::laws::lqr;\npub struct DesignError;\n#[cfg(test)]\nmod tests {\n    use super::*;\n}\n",
+    );
+    write("laws/mod.rs", "pub mod lqr;\npub mod fl;\n");
+    write("laws/lqr.rs", "use crate::DesignError;\n");
+    write(
+        "laws/fl.rs",
+        "use super::lqr;\n// crate::law is only named in a comment\n",
+    );
+    let krate = Crate::read(&src);
+    let graph: BTreeMap<_, _> = krate
+        .modules
+        .iter()
+        .map(|(m, f)| (m.clone(), krate.imports(m, f)))
+        .collect();
+    let s = |p: &[&str]| p.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+    assert!(graph[&s(&["laws", "fl"])].contains(&s(&["laws", "lqr"])));
+    assert!(!graph[&s(&["laws", "fl"])].contains(&s(&["law"])));
+    assert_eq!(
+        cycles(&graph),
+        vec![vec![s(&["law"]), s(&["laws", "lqr"])]],
+        "the re-exported error leads back to law.rs"
+    );
 }

@@ -33,12 +33,12 @@ use hil_record::events::{EventSink, LoopEvent, Status};
 use hil_record::flight_channels::StepFigures;
 use hil_record::log_writer::{LogOptions, RowSink};
 use hil_record::recording::Recording;
-use hil_record::report::{ProcessFigures, histogram_map};
+use hil_record::report::ProcessFigures;
 use hil_record::runlog::{RunLogError, RunRow};
 use thiserror::Error;
 
 use hil_node::connect::{ConnectError, ControllerSide, OnLink, connect};
-use hil_node::figures::{LoopMeter, LoopTimes, allocations as allocations_of};
+use hil_node::figures::{LoopEnd, LoopMeter, LoopTimes};
 use hil_node::peer::{PeerSequence, PeerWait, RefusedFrames, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
@@ -286,61 +286,39 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
     };
     let (ended, allocations) = outcome?;
     let recorded = recorder.finish(&lp.events, lp.rows.take(), ended)?;
-    let paced = opts.sync == SyncMode::Free;
-    let ps = pacer.stats();
-    let (wake, period, step) = lp.times.pick(paced, ps);
-    let (loop_allocations, ipc_allocations) = allocations_of(allocations);
-    let process = ProcessFigures {
-        pid: std::process::id(),
-        sync: opts.sync.to_string(),
-        wait: opts.wait.to_string(),
+    let log_rows = recorded.log_rows;
+    let mut process = LoopEnd {
+        sync: opts.sync,
+        wait: opts.wait,
         steps: lp.seq,
-        overruns: ps.overruns,
-        wake_late_ns: wake.summary(),
-        period_ns: period.summary(),
-        step_ns: step.summary(),
-        compute_ns: Some(lp.compute.summary()),
-        latency_ns: None,
-        controller_compute_ns: None,
-        stale_commands: None,
-        stale_states: Some(lp.c.stale),
-        late_commands: None,
-        late_states: Some(lp.states.late()),
-        gap_ns: lp.states.gaps().summary(),
-        longest_gap_ns: lp.states.longest_gap(monotonic_ns()),
-        lost_timeout_ns: opts.state_timeout.as_nanos() as u64,
-        peer_lost: Some(lp.lost_count),
-        events: recorded.events,
-        rejected_samples: lp.c.rejected + lp.link.refused(),
-        dropped_samples: lp.c.peer.dropped(),
-        failsafe_entries: None,
-        failsafe_exits: None,
-        longest_failsafe_ns: None,
-        loop_allocations,
-        ipc_allocations,
-        context_switches: meter.context_switches(),
-        dropped_log_rows: recorded.dropped_rows,
-        rt: grant.items.clone(),
-        ended: ended.into(),
-        transport: lp.link.transport().into(),
-        histograms: opts.export_histograms.then(|| {
-            histogram_map(&[
-                ("compute_ns", &lp.compute),
-                ("gap_ns", lp.states.gaps()),
-                ("wake_late_ns", wake),
-                ("period_ns", period),
-                ("step_ns", step),
-            ])
-        }),
-        recording: recorded.recording,
-    };
+        pacer: pacer.stats(),
+        paced: opts.sync == SyncMode::Free,
+        times: &lp.times,
+        peer: &lp.states,
+        lost_timeout: opts.state_timeout,
+        rejected: lp.c.rejected + lp.link.refused(),
+        dropped: lp.c.peer.dropped(),
+        meter,
+        allocations,
+        rt: &grant.items,
+        ended,
+        transport: lp.link.transport(),
+        recorded,
+        histograms: &[("compute_ns", &lp.compute)],
+        export: opts.export_histograms,
+    }
+    .figures();
+    process.compute_ns = Some(lp.compute.summary());
+    process.stale_states = Some(lp.c.stale);
+    process.late_states = Some(lp.states.late());
+    process.peer_lost = Some(lp.lost_count);
     let last_sim_time = lp.last_sim_time;
     drop(lp);
     drop(grant);
     Ok(ControllerReport {
         process,
         last_sim_time,
-        log_rows: recorded.log_rows,
+        log_rows,
     })
 }
 

@@ -11,22 +11,30 @@ use hil_reference::{RefSample, Reference};
 use crate::plant::{Plant, PlantError, PlantOptions};
 use crate::{Disturbance, Params, state};
 
-/// The plant at rest where `reference` starts, stepped at the plant rate of `timing`.
-pub fn at_start(
-    params: Params,
-    disturbance: Disturbance,
-    ground: bool,
-    reference: &Reference,
-    timing: &Timing,
-) -> Result<Plant, PlantError> {
-    let start = reference.start();
+/// The body a node flies and the flight it is asked for: the same for the plant process and
+/// `hil vehicle`.
+#[derive(Debug, Clone)]
+pub struct BodyOptions {
+    pub params: Params,
+    pub disturbance: Disturbance,
+    /// A floor at z = 0 ([`PlantOptions::ground`]).
+    pub ground: bool,
+    pub reference: Reference,
+    pub timing: Timing,
+    /// The law that flies it, for the summary.
+    pub law: String,
+}
+
+/// The plant at rest where the reference starts, stepped at the plant rate.
+pub fn at_start(o: &BodyOptions) -> Result<Plant, PlantError> {
+    let start = o.reference.start();
     Plant::new(
-        params,
+        o.params,
         PlantOptions {
-            dt: timing.dt(),
+            dt: o.timing.dt(),
             initial: state::at_rest(start.p[0], start.p[1], start.p[2], start.psi),
-            disturbance,
-            ground,
+            disturbance: o.disturbance,
+            ground: o.ground,
         },
     )
 }

@@ -27,27 +27,26 @@ use hil_loop::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
 use hil_loop::rt::{self, RtError, RtRequest};
 use hil_loop::shutdown::Shutdown;
 use hil_loop::sync::SyncMode;
-use hil_loop::timing::Timing;
 use hil_record::events::{EventSink, LoopEvent, Status};
 use hil_record::flight_channels::StepFigures;
 use hil_record::flight_stats::FlightStats;
 pub use hil_record::log_writer::LogOptions;
 use hil_record::log_writer::RowSink;
 use hil_record::recording::Recording;
-use hil_record::report::{FlightSummary, ProcessFigures, histogram_map};
+use hil_record::report::{FlightSummary, ProcessFigures};
 use hil_record::runlog::RunLogError;
-use hil_reference::{RefSample, Reference};
+use hil_reference::RefSample;
 use thiserror::Error;
 
 use hil_node::connect::{BodySide, ConnectError, OnLink, connect};
-use hil_node::figures::{LoopMeter, LoopTimes, allocations as allocations_of};
+use hil_node::figures::{LoopEnd, LoopMeter, LoopTimes};
 use hil_node::peer::{PeerSequence, PeerWait, RefusedFrames, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
 
-use crate::body;
+use crate::body::{self, BodyOptions};
 use crate::plant::{Plant, PlantError};
-use crate::{Disturbance, Params, state};
+use crate::state;
 
 /// What the plant does without fresh commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -86,14 +85,8 @@ pub struct PlantNodeOptions {
     pub realtime: bool,
     pub wait: WaitStrategy,
     pub rt: RtRequest,
-    pub params: Params,
-    pub disturbance: Disturbance,
-    /// A floor at z = 0 ([`crate::plant::PlantOptions::ground`]).
-    pub ground: bool,
-    pub reference: Reference,
-    pub timing: Timing,
-    /// The law the controller flies, for the summary.
-    pub law: String,
+    /// The body, its reference and rates, and the law flying it.
+    pub body: BodyOptions,
     /// No fresh command for this long: the controller is lost, failsafe (free, triggered), or an
     /// error (lockstep). A command that only misses its tick is late, held, and counted.
     pub cmd_timeout: Duration,
@@ -305,13 +298,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     opts: &PlantNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<PlantReport, PlantNodeError> {
-    let plant = body::at_start(
-        opts.params,
-        opts.disturbance,
-        opts.ground,
-        &opts.reference,
-        &opts.timing,
-    )?;
+    let plant = body::at_start(&opts.body)?;
     // Flat out, the loop has no deadline to keep and may wait for the writer.
     let flat_out = opts.sync == SyncMode::Lockstep && !opts.realtime;
     let (recorder, mut events, rows) = Recorder::start(
@@ -352,7 +339,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         shutdown,
         link,
         plant,
-        stats: FlightStats::new(opts.timing.duration_s),
+        stats: FlightStats::new(opts.body.timing.duration_s),
         rows,
         events,
         c: Counters::default(),
@@ -368,7 +355,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         overruns: None,
         applied_figures: None,
     };
-    let mut pacer = Pacer::new(PacerConfig::new(opts.timing.period_ns(), opts.wait))?;
+    let mut pacer = Pacer::new(PacerConfig::new(opts.body.timing.period_ns(), opts.wait))?;
     let started = monotonic_ns();
     let meter = LoopMeter::start();
     let (ended, allocations) = if !waited {
@@ -382,61 +369,43 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     let wall = (monotonic_ns() - started) as f64 / 1e9;
 
     let recorded = recorder.finish(&lp.events, lp.rows.take(), ended)?;
-    let paced = opts.sync != SyncMode::Lockstep || opts.realtime;
-    let ps = pacer.stats();
-    let steps = lp.plant.steps();
-    let (wake_late, period, step) = lp.times.pick(paced, ps);
-    let (loop_allocations, ipc_allocations) = allocations_of(allocations);
-    let process = ProcessFigures {
-        pid: std::process::id(),
-        sync: opts.sync.to_string(),
-        wait: opts.wait.to_string(),
-        steps,
-        overruns: ps.overruns,
-        wake_late_ns: wake_late.summary(),
-        period_ns: period.summary(),
-        step_ns: step.summary(),
-        compute_ns: None,
-        latency_ns: Some(lp.latency.summary()),
-        controller_compute_ns: Some(lp.controller_compute.summary()),
-        stale_commands: Some(lp.c.stale),
-        stale_states: None,
-        late_commands: Some(lp.commands.late()),
-        late_states: None,
-        gap_ns: lp.commands.gaps().summary(),
-        longest_gap_ns: lp.commands.longest_gap(monotonic_ns()),
-        lost_timeout_ns: opts.cmd_timeout.as_nanos() as u64,
-        peer_lost: None,
-        events: recorded.events,
-        rejected_samples: lp.c.rejected + lp.link.refused(),
-        dropped_samples: lp.c.peer.dropped(),
-        failsafe_entries: Some(lp.c.failsafe_entries),
-        failsafe_exits: Some(lp.c.failsafe_exits),
-        longest_failsafe_ns: Some(lp.c.longest_failsafe_ns),
-        loop_allocations,
-        ipc_allocations,
-        context_switches: meter.context_switches(),
-        dropped_log_rows: recorded.dropped_rows,
-        rt: grant.items.clone(),
-        ended: ended.into(),
-        transport: lp.link.transport().into(),
-        histograms: opts.export_histograms.then(|| {
-            histogram_map(&[
-                ("latency_ns", &lp.latency),
-                ("controller_compute_ns", &lp.controller_compute),
-                ("gap_ns", lp.commands.gaps()),
-                ("wake_late_ns", wake_late),
-                ("period_ns", period),
-                ("step_ns", step),
-            ])
-        }),
-        recording: recorded.recording,
-    };
+    let log_rows = recorded.log_rows;
+    let mut process = LoopEnd {
+        sync: opts.sync,
+        wait: opts.wait,
+        steps: lp.plant.steps(),
+        pacer: pacer.stats(),
+        paced: opts.sync != SyncMode::Lockstep || opts.realtime,
+        times: &lp.times,
+        peer: &lp.commands,
+        lost_timeout: opts.cmd_timeout,
+        rejected: lp.c.rejected + lp.link.refused(),
+        dropped: lp.c.peer.dropped(),
+        meter,
+        allocations,
+        rt: &grant.items,
+        ended,
+        transport: lp.link.transport(),
+        recorded,
+        histograms: &[
+            ("latency_ns", &lp.latency),
+            ("controller_compute_ns", &lp.controller_compute),
+        ],
+        export: opts.export_histograms,
+    }
+    .figures();
+    process.latency_ns = Some(lp.latency.summary());
+    process.controller_compute_ns = Some(lp.controller_compute.summary());
+    process.stale_commands = Some(lp.c.stale);
+    process.late_commands = Some(lp.commands.late());
+    process.failsafe_entries = Some(lp.c.failsafe_entries);
+    process.failsafe_exits = Some(lp.c.failsafe_exits);
+    process.longest_failsafe_ns = Some(lp.c.longest_failsafe_ns);
     let summary = body::summary(
-        opts.law.clone(),
-        opts.reference.name().to_owned(),
-        &opts.timing,
-        opts.timing.control_rate_hz,
+        opts.body.law.clone(),
+        opts.body.reference.name().to_owned(),
+        &opts.body.timing,
+        opts.body.timing.control_rate_hz,
         &lp.plant,
         &lp.stats,
         wall,
@@ -446,7 +415,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     Ok(PlantReport {
         summary,
         process,
-        log_rows: recorded.log_rows,
+        log_rows,
     })
 }
 
@@ -483,10 +452,10 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     fn state_flags(&self, extra: u32) -> u32 {
         let k = self.plant.steps();
         let mut f = extra;
-        if k.is_multiple_of(self.opts.timing.ratio) {
+        if k.is_multiple_of(self.opts.body.timing.ratio) {
             f |= flags::REQUEST;
         }
-        if k >= self.opts.timing.steps {
+        if k >= self.opts.body.timing.steps {
             f |= flags::END_OF_RUN;
         }
         if self.opts.sync == SyncMode::Lockstep {
@@ -545,7 +514,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     /// The figures and the log row of the current step; true if the flight has blown up.
     #[inline]
     fn record(&mut self) -> bool {
-        let r = self.opts.reference.sample(self.plant.time());
+        let r = self.opts.body.reference.sample(self.plant.time());
         self.record_with(&r)
     }
 
@@ -585,7 +554,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             } else {
                 "flat out"
             },
-            self.opts.timing.duration_s
+            self.opts.body.timing.duration_s
         );
         if let Some(p) = pacer.as_deref_mut() {
             p.start();
@@ -605,8 +574,8 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 self.times.period.record(iter_start - prev);
             }
             last_start = Some(iter_start);
-            let r = self.opts.reference.sample(self.plant.time());
-            if k.is_multiple_of(self.opts.timing.ratio) {
+            let r = self.opts.body.reference.sample(self.plant.time());
+            if k.is_multiple_of(self.opts.body.timing.ratio) {
                 let (session, link, c, events) =
                     (self.session, &self.link, &mut self.c, &mut self.events);
                 let got = wait_for(link, self.opts.wait, timeout_ns, self.shutdown, |m| {
@@ -642,7 +611,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 ended = "diverged";
                 break;
             }
-            if k >= self.opts.timing.steps {
+            if k >= self.opts.body.timing.steps {
                 break;
             }
             let overruns = pacer.as_deref().map_or(0, |p| p.stats().overruns);
@@ -737,8 +706,8 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         tracing::info!(
             "plant: flying ({}, {} Hz, {} s)",
             self.opts.sync,
-            self.opts.timing.plant_rate_hz,
-            self.opts.timing.duration_s
+            self.opts.body.timing.plant_rate_hz,
+            self.opts.body.timing.duration_s
         );
         let mut last_applied_state = first.state_seq;
         let mut failsafe_since: Option<u64> = None;
@@ -747,9 +716,9 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         let mut ended = "completed";
 
         let triggered = self.opts.sync == SyncMode::Triggered;
-        let ratio = self.opts.timing.ratio;
+        let ratio = self.opts.body.timing.ratio;
         // Triggered: how long the plant waits in a tick for the answer to its State.
-        let answer_budget = self.opts.timing.period_ns() / 2;
+        let answer_budget = self.opts.body.timing.period_ns() / 2;
         pacer.start();
         alloc_count::arm();
         loop {
@@ -838,11 +807,11 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             }
             if !published {
                 self.publish(fs)?;
-            } else if k >= self.opts.timing.steps {
+            } else if k >= self.opts.body.timing.steps {
                 // The asking State was the last: say so once more, with the end flag set.
                 self.publish(fs | flags::END_OF_RUN)?;
             }
-            if k >= self.opts.timing.steps {
+            if k >= self.opts.body.timing.steps {
                 break;
             }
             self.status(now, pacer.stats().overruns);

@@ -293,16 +293,8 @@ pub fn run_vehicle(args: VehicleArgs) -> Result<String, Failure> {
         protocol: args.wire.protocol.codec(),
         sync: args.pace.sync.into(),
         wait: args.pace.wait.into(),
-        params: flight.config.params,
-        disturbance: flight.config.disturbance,
         // As `hil plant`: a floor in the real-time rigs, the paper's free space in lockstep.
-        ground: flight
-            .config
-            .ground
-            .unwrap_or(args.pace.sync != super::process_args::SyncArg::Lockstep),
-        reference: flight.reference,
-        timing: flight.timing,
-        law: flight.law.to_string(),
+        body: flight.body(args.pace.sync != super::process_args::SyncArg::Lockstep),
         origin: args.wire.origin,
         odometry: args.odometry,
         log: args.out.clone().map(|path| LogOptions {

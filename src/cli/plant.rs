@@ -97,14 +97,9 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
         rt: args
             .rt
             .request(wait, sync != SyncMode::Lockstep || args.realtime),
-        params: flight.config.params,
-        disturbance: flight.config.disturbance,
         // The real-time rigs have a floor (a motors-off failsafe is a fall to it, not a fall
         // without end); lockstep is the reproduction of `hil sim`, in the paper's free space.
-        ground: flight.config.ground.unwrap_or(sync != SyncMode::Lockstep),
-        reference: flight.reference,
-        timing: flight.timing,
-        law: flight.law.to_string(),
+        body: flight.body(sync != SyncMode::Lockstep),
         cmd_timeout,
         failsafe: match args.failsafe {
             FailsafeArg::Hold => FailsafeMode::Hold,

@@ -7,11 +7,9 @@ use hil_bridge::codec::Protocol;
 use hil_bridge::frames::Origin;
 use hil_loop::pacer::WaitStrategy;
 use hil_loop::sync::SyncMode;
-use hil_loop::timing::Timing;
+use hil_plant::body::BodyOptions;
 use hil_plant::node::LogOptions;
-use hil_plant::{Disturbance, Params};
 use hil_record::recording::Recording;
-use hil_reference::Reference;
 
 use crate::betaflight::options::BetaflightOptions;
 
@@ -22,13 +20,9 @@ pub struct VehicleOptions {
     pub protocol: Protocol,
     pub sync: SyncMode,
     pub wait: WaitStrategy,
-    pub params: Params,
-    pub disturbance: Disturbance,
-    /// A floor at z = 0 ([`hil_plant::plant::PlantOptions::ground`]).
-    pub ground: bool,
-    pub reference: Reference,
-    pub timing: Timing,
-    pub law: String,
+    /// The body, its reference and rates, and the law flying it (Betaflight: its rates and
+    /// disturbances only; it starts at the origin, on the ground).
+    pub body: BodyOptions,
     pub origin: Origin,
     /// MAVLink: send ODOMETRY instead of HIL_STATE_QUATERNION.
     pub odometry: bool,

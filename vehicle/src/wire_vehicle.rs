@@ -63,13 +63,7 @@ const RESEND_NS: u64 = 20_000_000;
 pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, VehicleError> {
     let wire = wire::open(&opts.link, opts.bind)?;
     tracing::info!("vehicle: {} over {}", opts.protocol.name(), wire.describe());
-    let plant = body::at_start(
-        opts.params,
-        opts.disturbance,
-        opts.ground,
-        &opts.reference,
-        &opts.timing,
-    )?;
+    let plant = body::at_start(&opts.body)?;
     let (recorder, events, rows) = Recorder::start(
         "vehicle",
         opts.log.as_ref(),
@@ -82,7 +76,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         codec: VehicleCodec::new(opts.protocol, opts.origin, opts.odometry),
         wire,
         plant,
-        stats: FlightStats::new(opts.timing.duration_s),
+        stats: FlightStats::new(opts.body.timing.duration_s),
         rows,
         out: Vec::with_capacity(1024),
         buf: vec![0; 4096],
@@ -110,10 +104,10 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
     let recorded = recorder.finish(&v.events, v.rows.take(), ended)?;
     Ok(VehicleReport {
         summary: body::summary(
-            opts.law.clone(),
-            opts.reference.name().to_owned(),
-            &opts.timing,
-            opts.timing.control_rate_hz,
+            opts.body.law.clone(),
+            opts.body.reference.name().to_owned(),
+            &opts.body.timing,
+            opts.body.timing.control_rate_hz,
             &v.plant,
             &v.stats,
             wall,
@@ -202,7 +196,7 @@ impl Vehicle<'_> {
     }
 
     fn record(&mut self) -> bool {
-        let r = self.opts.reference.sample(self.plant.time());
+        let r = self.opts.body.reference.sample(self.plant.time());
         if let Some(rows) = &mut self.rows {
             let free = self.opts.sync != SyncMode::Lockstep;
             rows.note(
@@ -259,7 +253,7 @@ impl Vehicle<'_> {
     ) -> Result<Option<Received>, VehicleError> {
         let start = monotonic_ns();
         let limit = self.opts.peer_timeout.as_nanos() as u64;
-        let omega_max = self.opts.params.omega_max;
+        let omega_max = self.opts.body.params.omega_max;
         loop {
             if self.shutdown.requested() {
                 return Ok(None);
@@ -303,7 +297,7 @@ impl Vehicle<'_> {
             // where the bridge is only from the bridge's first datagram.
             let start = monotonic_ns();
             let limit = self.opts.peer_timeout.as_nanos() as u64;
-            let omega_max = self.opts.params.omega_max;
+            let omega_max = self.opts.body.params.omega_max;
             let first = loop {
                 self.send_state()?;
                 let mut got = None;
@@ -357,7 +351,7 @@ impl Vehicle<'_> {
             if self.record() {
                 return Ok("diverged");
             }
-            if self.plant.steps() >= self.opts.timing.steps {
+            if self.plant.steps() >= self.opts.body.timing.steps {
                 return Ok("completed");
             }
             self.plant.step();
@@ -367,7 +361,7 @@ impl Vehicle<'_> {
 
     fn free(&mut self) -> Result<&'static str, VehicleError> {
         let mut pacer = Pacer::new(PacerConfig::new(
-            self.opts.timing.period_ns(),
+            self.opts.body.timing.period_ns(),
             self.opts.wait,
         ))?;
         // Announce ourselves, then fly once the bridge answers.
@@ -376,7 +370,7 @@ impl Vehicle<'_> {
             return Ok("signal");
         };
         self.apply(&first);
-        let omega_max = self.opts.params.omega_max;
+        let omega_max = self.opts.body.params.omega_max;
         let grant = hil_loop::rt::apply(&self.opts.rt)?;
         grant.log();
         pacer.start();
@@ -399,7 +393,7 @@ impl Vehicle<'_> {
                 return Ok("diverged");
             }
             self.send_state()?;
-            if self.plant.steps() >= self.opts.timing.steps {
+            if self.plant.steps() >= self.opts.body.timing.steps {
                 return Ok("completed");
             }
             self.plant.step();

@@ -1,10 +1,18 @@
 //! What every loop measures of itself the same way: its context switches and allocations over
 //! the loop, and its timing histograms where no pacer keeps them.
 
+use std::time::Duration;
+
 use hil_loop::alloc_count;
-use hil_loop::clock::thread_context_switches;
+use hil_loop::clock::{monotonic_ns, thread_context_switches};
+use hil_loop::freshness::Freshness;
 use hil_loop::histogram::LatencyHistogram;
-use hil_loop::pacer::LoopStats;
+use hil_loop::pacer::{LoopStats, WaitStrategy};
+use hil_loop::rt::RtItem;
+use hil_loop::sync::SyncMode;
+use hil_record::report::{ProcessFigures, histogram_map};
+
+use crate::recorder::Recorded;
 
 /// Started just before a loop runs: what the loop thread did from then on.
 #[derive(Debug, Clone, Copy)]
@@ -70,6 +78,90 @@ impl LoopTimes {
             (&pacer.wake_late, &pacer.period, &pacer.step)
         } else {
             (&self.wake_late, &self.period, &self.step)
+        }
+    }
+}
+
+/// How a node's loop ended, in the terms every node reports: [`LoopEnd::figures`] makes the
+/// [`ProcessFigures`] of it, and the node fills in the figures only it has (its compute, its
+/// latency, its failsafes).
+pub struct LoopEnd<'a> {
+    pub sync: SyncMode,
+    pub wait: WaitStrategy,
+    /// Loop iterations (plant: steps; controller: commands published).
+    pub steps: u64,
+    /// The pacer's figures, and whether it paced the loop (else [`LoopTimes`] has them).
+    pub pacer: &'a LoopStats,
+    pub paced: bool,
+    pub times: &'a LoopTimes,
+    /// The peer's fresh samples, and the silence after which it is lost.
+    pub peer: &'a Freshness,
+    pub lost_timeout: Duration,
+    /// The peer's samples refused (with the frames its link refused), and lost in gaps.
+    pub rejected: u64,
+    pub dropped: u64,
+    pub meter: LoopMeter,
+    /// What the armed loop counted, if it ran.
+    pub allocations: Option<u64>,
+    pub rt: &'a [RtItem],
+    pub ended: &'a str,
+    pub transport: &'static str,
+    pub recorded: Recorded,
+    /// The node's own histograms, exported beside the loop's when `export` is set.
+    pub histograms: &'a [(&'a str, &'a LatencyHistogram)],
+    pub export: bool,
+}
+
+impl LoopEnd<'_> {
+    /// The process figures; those only some nodes have are `None` for the node to fill in.
+    pub fn figures(self) -> ProcessFigures {
+        let (wake_late, period, step) = self.times.pick(self.paced, self.pacer);
+        let (loop_allocations, ipc_allocations) = allocations(self.allocations);
+        let histograms = self.export.then(|| {
+            let mut all = self.histograms.to_vec();
+            all.extend([
+                ("gap_ns", self.peer.gaps()),
+                ("wake_late_ns", wake_late),
+                ("period_ns", period),
+                ("step_ns", step),
+            ]);
+            histogram_map(&all)
+        });
+        ProcessFigures {
+            pid: std::process::id(),
+            sync: self.sync.to_string(),
+            wait: self.wait.to_string(),
+            steps: self.steps,
+            overruns: self.pacer.overruns,
+            wake_late_ns: wake_late.summary(),
+            period_ns: period.summary(),
+            step_ns: step.summary(),
+            compute_ns: None,
+            latency_ns: None,
+            controller_compute_ns: None,
+            stale_commands: None,
+            stale_states: None,
+            late_commands: None,
+            late_states: None,
+            gap_ns: self.peer.gaps().summary(),
+            longest_gap_ns: self.peer.longest_gap(monotonic_ns()),
+            lost_timeout_ns: self.lost_timeout.as_nanos() as u64,
+            peer_lost: None,
+            events: self.recorded.events,
+            rejected_samples: self.rejected,
+            dropped_samples: self.dropped,
+            failsafe_entries: None,
+            failsafe_exits: None,
+            longest_failsafe_ns: None,
+            loop_allocations,
+            ipc_allocations,
+            context_switches: self.meter.context_switches(),
+            dropped_log_rows: self.recorded.dropped_rows,
+            rt: self.rt.to_vec(),
+            ended: self.ended.into(),
+            transport: self.transport.into(),
+            histograms,
+            recording: self.recorded.recording,
         }
     }
 }

@@ -175,11 +175,11 @@ pub fn run(
     );
     let initial = state::at_rest(0.0, 0.0, 0.0, 0.0);
     let plant = Plant::new(
-        opts.params,
+        opts.body.params,
         PlantOptions {
-            dt: opts.timing.dt(),
+            dt: opts.body.timing.dt(),
             initial,
-            disturbance: opts.disturbance,
+            disturbance: opts.body.disturbance,
             ground: true,
         },
     )?;
@@ -193,9 +193,9 @@ pub fn run(
         wire,
         rc_wire,
         monitor: Monitor::spawn(msp_at),
-        pilot: Pilot::new(&bf.pilot, &opts.params, initial),
+        pilot: Pilot::new(&bf.pilot, &opts.body.params, initial),
         plant,
-        stats: FlightStats::new(opts.timing.duration_s),
+        stats: FlightStats::new(opts.body.timing.duration_s),
         rows,
         events,
         buf: vec![0; 2048],
@@ -228,7 +228,7 @@ pub fn run(
         drift_max: 0.0,
         drift_last: 0.0,
     };
-    let mut pacer = Pacer::new(PacerConfig::new(opts.timing.period_ns(), opts.wait))?;
+    let mut pacer = Pacer::new(PacerConfig::new(opts.body.timing.period_ns(), opts.wait))?;
     // The loop paces itself in real time, as `hil vehicle --sync free` does.
     let grant = hil_loop::rt::apply(&opts.rt)?;
     grant.log();
@@ -267,7 +267,7 @@ pub fn run(
         summary: body::summary(
             "betaflight".into(),
             format!("pilot {}", bf.pilot),
-            &opts.timing,
+            &opts.body.timing,
             RC_RATE_HZ,
             &f.plant,
             &f.stats,
@@ -371,7 +371,7 @@ impl Fly<'_> {
         msp_at: SocketAddr,
     ) -> Result<Option<u64>, VehicleError> {
         let limit = self.opts.peer_timeout.as_nanos() as u64;
-        let rc_every = rc_every(self.opts.timing.plant_rate_hz);
+        let rc_every = rc_every(self.opts.body.timing.plant_rate_hz);
         let mut rc_since: Option<u64> = None;
         let mut clear_since: Option<u64> = None;
         pacer.start();
@@ -441,7 +441,7 @@ impl Fly<'_> {
     }
 
     fn apply(&mut self, m: [f32; 4]) {
-        let omega = rotor_speeds(m, self.opts.params.omega_max);
+        let omega = rotor_speeds(m, self.opts.body.params.omega_max);
         let on = omega.iter().any(|w| *w > 0.0);
         let t = self.plant.time();
         if on && !self.motors_on {
@@ -460,7 +460,7 @@ impl Fly<'_> {
     }
 
     fn fly(&mut self, pacer: &mut Pacer) -> Result<&'static str, VehicleError> {
-        let rc_every = rc_every(self.opts.timing.plant_rate_hz);
+        let rc_every = rc_every(self.opts.body.timing.plant_rate_hz);
         let timeout = self.bf.cmd_timeout.as_nanos() as u64;
         let alt = self.pilot.hover_altitude();
         self.monitor.shared().set_flying();
@@ -541,7 +541,7 @@ impl Fly<'_> {
                 self.send_rc(&sticks);
             }
             self.send_state()?;
-            if self.plant.steps() >= self.opts.timing.steps {
+            if self.plant.steps() >= self.opts.body.timing.steps {
                 return Ok("completed");
             }
             self.plant.step();
