@@ -14,10 +14,9 @@
 
 use std::time::Duration;
 
-use hil_link::ipc::{IpcError, IpcOptions};
-use hil_link::link::{Link, LinkError, Transport};
+use hil_link::ipc::IpcError;
+use hil_link::link::{Link, LinkError};
 use hil_link::messages::{RotorCommand, State as StateMsg, flags, new_session};
-use hil_link::topics::Topics;
 use hil_link::waiting::{Schedule, Waited, wait_for_due};
 use hil_loop::alloc_count;
 use hil_loop::clock::monotonic_ns;
@@ -25,20 +24,20 @@ use hil_loop::freshness::Freshness;
 use hil_loop::histogram::LatencyHistogram;
 use hil_loop::pacer::DEFAULT_SPIN_MARGIN_NS;
 use hil_loop::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
-use hil_loop::rt::{self, RtError, RtRequest};
+use hil_loop::rt::{self, RtError};
 use hil_loop::shutdown::Shutdown;
 use hil_loop::sync::SyncMode;
 use hil_loop::timing::Timing;
 use hil_record::events::{EventSink, LoopEvent, Status};
 use hil_record::flight_channels::StepFigures;
-use hil_record::log_writer::{LogOptions, RowSink};
-use hil_record::recording::Recording;
+use hil_record::log_writer::RowSink;
 use hil_record::report::ProcessFigures;
 use hil_record::runlog::{RunLogError, RunRow};
 use thiserror::Error;
 
 use hil_node::connect::{ConnectError, ControllerSide, OnLink, connect};
 use hil_node::figures::{LoopEnd, LoopMeter, LoopTimes};
+use hil_node::options::NodeOptions;
 use hil_node::peer::{PeerSequence, PeerWait, RefusedFrames, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
@@ -48,25 +47,14 @@ use crate::Controller;
 /// Everything the controller process is run with.
 #[derive(Debug, Clone)]
 pub struct ControllerNodeOptions {
-    pub topics: Topics,
-    pub ipc: IpcOptions,
-    /// iceoryx2 (the framework), or a socket baseline.
-    pub transport: Transport,
-    pub sync: SyncMode,
-    pub wait: WaitStrategy,
-    pub rt: RtRequest,
+    /// Where it meets the plant, how it keeps time, what it records (its log: each State as it
+    /// was received, and the command sent). Its peer timeout is also the longest silence of the
+    /// plant tolerated once it has come.
+    pub node: NodeOptions,
     pub timing: Timing,
     /// No fresh State for this long: the plant is lost; a State older than this is stale (free
     /// and triggered).
     pub state_timeout: Duration,
-    /// How long to wait for the plant to appear, and the longest silence tolerated after.
-    pub peer_timeout: Duration,
-    /// Put every histogram whole into the report (for `hil bench`).
-    pub export_histograms: bool,
-    /// The controller's own run log: each State as it was received, and the command sent.
-    pub log: Option<LogOptions>,
-    /// The MCAP file and the live view, opened by the caller before the flight.
-    pub recording: Option<Recording>,
 }
 
 #[derive(Debug, Error)]
@@ -206,10 +194,10 @@ pub fn run<C: Controller>(
 ) -> Result<ControllerReport, ControllerNodeError> {
     connect::<ControllerSide, _>(
         "controller",
-        &opts.transport,
-        &opts.topics,
-        &opts.ipc,
-        opts.sync == SyncMode::Lockstep,
+        &opts.node.transport,
+        &opts.node.topics,
+        &opts.node.ipc,
+        opts.node.sync == SyncMode::Lockstep,
         OnControllerLink {
             ctl,
             opts,
@@ -242,9 +230,9 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
     // Lockstep has no deadline: wait for the writer rather than lose a row.
     let (recorder, events, rows) = Recorder::start(
         "controller",
-        opts.log.as_ref(),
-        opts.recording.as_ref(),
-        opts.sync == SyncMode::Lockstep,
+        opts.node.log.as_ref(),
+        opts.node.recording.as_ref(),
+        opts.node.sync == SyncMode::Lockstep,
     )?;
     let mut lp = Loop {
         ctl,
@@ -271,13 +259,16 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
     if waited {
         lp.events.emit(LoopEvent::PeerFound { peer: "plant" });
     }
-    let grant = rt::apply(&opts.rt)?;
+    let grant = rt::apply(&opts.node.rt)?;
     grant.log();
-    let mut pacer = Pacer::new(PacerConfig::new(opts.timing.control_period_ns(), opts.wait))?;
+    let mut pacer = Pacer::new(PacerConfig::new(
+        opts.timing.control_period_ns(),
+        opts.node.wait,
+    ))?;
     let meter = LoopMeter::start();
     let outcome = if waited {
         lp.waiting_since_ns = monotonic_ns();
-        match opts.sync {
+        match opts.node.sync {
             SyncMode::Free => lp.free(&mut pacer),
             SyncMode::Lockstep | SyncMode::Triggered => lp.on_states(),
         }
@@ -288,11 +279,11 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
     let recorded = recorder.finish(&lp.events, lp.rows.take(), ended)?;
     let log_rows = recorded.log_rows;
     let mut process = LoopEnd {
-        sync: opts.sync,
-        wait: opts.wait,
+        sync: opts.node.sync,
+        wait: opts.node.wait,
         steps: lp.seq,
         pacer: pacer.stats(),
-        paced: opts.sync == SyncMode::Free,
+        paced: opts.node.sync == SyncMode::Free,
         times: &lp.times,
         peer: &lp.states,
         lost_timeout: opts.state_timeout,
@@ -305,7 +296,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         transport: lp.link.transport(),
         recorded,
         histograms: &[("compute_ns", &lp.compute)],
-        export: opts.export_histograms,
+        export: opts.node.export_histograms,
     }
     .figures();
     process.compute_ns = Some(lp.compute.summary());
@@ -325,11 +316,11 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
 impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
     /// Waits until a plant publishes States; false if a signal came first.
     fn wait_for_plant(&mut self) -> Result<bool, ControllerNodeError> {
-        let topic = self.opts.topics.state();
+        let topic = self.opts.node.topics.state();
         match wait_for_peer(
             &self.link,
             self.shutdown,
-            self.opts.peer_timeout,
+            self.opts.node.peer_timeout,
             "controller",
             "plant",
             &topic,
@@ -339,7 +330,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             PeerWait::TimedOut { waited_s } => Err(ControllerNodeError::NoPlant {
                 waited: waited_s,
                 topic,
-                run_id: self.opts.topics.run_id.to_string(),
+                run_id: self.opts.node.topics.run_id.to_string(),
             }),
         }
     }
@@ -380,7 +371,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
         })?;
         // Lockstep and triggered plants wait for the answer (sleeping, unless both spin); a free
         // plant reads it on its own clock.
-        if self.opts.sync != SyncMode::Free && self.opts.wait != WaitStrategy::Spin {
+        if self.opts.node.sync != SyncMode::Free && self.opts.node.wait != WaitStrategy::Spin {
             self.link.wake_peer()?;
         }
         if let Some(rows) = &mut self.rows {
@@ -428,7 +419,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
         } else {
             now.saturating_sub(self.waiting_since_ns)
         };
-        if silent > self.opts.peer_timeout.as_nanos() as u64 {
+        if silent > self.opts.node.peer_timeout.as_nanos() as u64 {
             return Err(ControllerNodeError::PlantLost {
                 silent_s: silent as f64 / 1e9,
                 last_step: self.last_step,
@@ -496,7 +487,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
 
     /// Lockstep and triggered: answer requested States as they come.
     fn on_states(&mut self) -> Result<(&'static str, Option<u64>), ControllerNodeError> {
-        let lockstep = self.opts.sync == SyncMode::Lockstep;
+        let lockstep = self.opts.node.sync == SyncMode::Lockstep;
         // Lockstep answers every request in order; triggered only the newest one it has.
         let window = if lockstep {
             0
@@ -504,7 +495,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             self.opts.state_timeout.as_nanos() as u64
         };
         let timeout = if lockstep {
-            self.opts.peer_timeout
+            self.opts.node.peer_timeout
         } else {
             self.opts.state_timeout
         };
@@ -521,7 +512,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             let due = next_request.and_then(|ticks| schedule.due_ns(ticks));
             let got = wait_for_due(
                 link,
-                self.opts.wait,
+                self.opts.node.wait,
                 due,
                 DEFAULT_SPIN_MARGIN_NS,
                 timeout.as_nanos() as u64,

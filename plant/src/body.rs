@@ -3,6 +3,7 @@
 //! its flight summed up the same way.
 
 use hil_loop::timing::Timing;
+use hil_record::events::Status;
 use hil_record::flight_stats::FlightStats;
 use hil_record::log_writer::RowSink;
 use hil_record::report::FlightSummary;
@@ -81,5 +82,17 @@ pub fn summary(
         figures: stats.figures(),
         steps_per_s: steps as f64 / wall_s.max(1e-9),
         loop_wall_time_s: wall_s,
+    }
+}
+
+/// The body's part of a loop's status event: its time, steps, tracking error and height; the
+/// loop's own counts (overruns, late, failsafes, ...) are zero for the caller to fill in.
+pub fn status(plant: &Plant, stats: &FlightStats) -> Status {
+    Status {
+        sim_time: plant.time(),
+        steps: plant.steps(),
+        position_error_m: Some(stats.last_error()),
+        z_m: Some(plant.state()[state::Z]),
+        ..Status::default()
     }
 }

@@ -14,17 +14,16 @@
 use std::str::FromStr;
 use std::time::Duration;
 
-use hil_link::ipc::{IpcError, IpcOptions};
-use hil_link::link::{Link, LinkError, Transport};
+use hil_link::ipc::IpcError;
+use hil_link::link::{Link, LinkError};
 use hil_link::messages::{RotorCommand, State as StateMsg, flags, new_session};
-use hil_link::topics::Topics;
 use hil_link::waiting::{Waited, wait_for};
 use hil_loop::alloc_count;
 use hil_loop::clock::monotonic_ns;
 use hil_loop::freshness::Freshness;
 use hil_loop::histogram::LatencyHistogram;
 use hil_loop::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
-use hil_loop::rt::{self, RtError, RtRequest};
+use hil_loop::rt::{self, RtError};
 use hil_loop::shutdown::Shutdown;
 use hil_loop::sync::SyncMode;
 use hil_record::events::{EventSink, LoopEvent, Status};
@@ -32,7 +31,6 @@ use hil_record::flight_channels::StepFigures;
 use hil_record::flight_stats::FlightStats;
 pub use hil_record::log_writer::LogOptions;
 use hil_record::log_writer::RowSink;
-use hil_record::recording::Recording;
 use hil_record::report::{FlightSummary, ProcessFigures};
 use hil_record::runlog::RunLogError;
 use hil_reference::RefSample;
@@ -40,13 +38,13 @@ use thiserror::Error;
 
 use hil_node::connect::{BodySide, ConnectError, OnLink, connect};
 use hil_node::figures::{LoopEnd, LoopMeter, LoopTimes};
+use hil_node::options::NodeOptions;
 use hil_node::peer::{PeerSequence, PeerWait, RefusedFrames, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
 
 use crate::body::{self, BodyOptions};
 use crate::plant::{Plant, PlantError};
-use crate::state;
 
 /// What the plant does without fresh commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -76,28 +74,16 @@ impl FromStr for FailsafeMode {
 /// Everything the plant process is run with.
 #[derive(Debug, Clone)]
 pub struct PlantNodeOptions {
-    pub topics: Topics,
-    pub ipc: IpcOptions,
-    /// iceoryx2 (the framework), or a socket baseline.
-    pub transport: Transport,
-    pub sync: SyncMode,
+    /// Where it meets the controller, how it keeps time, what it records.
+    pub node: NodeOptions,
     /// Lockstep only: pace the steps at the plant rate instead of flat out.
     pub realtime: bool,
-    pub wait: WaitStrategy,
-    pub rt: RtRequest,
     /// The body, its reference and rates, and the law flying it.
     pub body: BodyOptions,
     /// No fresh command for this long: the controller is lost, failsafe (free, triggered), or an
     /// error (lockstep). A command that only misses its tick is late, held, and counted.
     pub cmd_timeout: Duration,
     pub failsafe: FailsafeMode,
-    /// How long to wait for the controller to appear.
-    pub peer_timeout: Duration,
-    pub log: Option<LogOptions>,
-    /// Put every histogram whole into the report (for `hil bench`).
-    pub export_histograms: bool,
-    /// The MCAP file and the live view, opened by the caller before the flight.
-    pub recording: Option<Recording>,
 }
 
 #[derive(Debug, Error)]
@@ -271,10 +257,10 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
 pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, PlantNodeError> {
     connect::<BodySide, _>(
         "plant",
-        &opts.transport,
-        &opts.topics,
-        &opts.ipc,
-        opts.sync == SyncMode::Lockstep,
+        &opts.node.transport,
+        &opts.node.topics,
+        &opts.node.ipc,
+        opts.node.sync == SyncMode::Lockstep,
         OnPlantLink { opts, shutdown },
     )?
 }
@@ -300,29 +286,29 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
 ) -> Result<PlantReport, PlantNodeError> {
     let plant = body::at_start(&opts.body)?;
     // Flat out, the loop has no deadline to keep and may wait for the writer.
-    let flat_out = opts.sync == SyncMode::Lockstep && !opts.realtime;
+    let flat_out = opts.node.sync == SyncMode::Lockstep && !opts.realtime;
     let (recorder, mut events, rows) = Recorder::start(
         "plant",
-        opts.log.as_ref(),
-        opts.recording.as_ref(),
+        opts.node.log.as_ref(),
+        opts.node.recording.as_ref(),
         flat_out,
     )?;
 
     let waited = match wait_for_peer(
         &link,
         shutdown,
-        opts.peer_timeout,
+        opts.node.peer_timeout,
         "plant",
         "controller",
-        &opts.topics.rotor_cmd(),
+        &opts.node.topics.rotor_cmd(),
     ) {
         PeerWait::Present => true,
         PeerWait::Signal => false,
         PeerWait::TimedOut { waited_s } => {
             return Err(PlantNodeError::NoController {
                 waited: waited_s,
-                topic: opts.topics.rotor_cmd(),
-                run_id: opts.topics.run_id.to_string(),
+                topic: opts.node.topics.rotor_cmd(),
+                run_id: opts.node.topics.run_id.to_string(),
             });
         }
     };
@@ -331,7 +317,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     } else {
         tracing::info!("plant: stopped by a signal before the controller came");
     }
-    let grant = rt::apply(&opts.rt)?;
+    let grant = rt::apply(&opts.node.rt)?;
     grant.log();
 
     let mut lp = Loop {
@@ -355,13 +341,16 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         overruns: None,
         applied_figures: None,
     };
-    let mut pacer = Pacer::new(PacerConfig::new(opts.body.timing.period_ns(), opts.wait))?;
+    let mut pacer = Pacer::new(PacerConfig::new(
+        opts.body.timing.period_ns(),
+        opts.node.wait,
+    ))?;
     let started = monotonic_ns();
     let meter = LoopMeter::start();
     let (ended, allocations) = if !waited {
         ("signal", None)
     } else {
-        match opts.sync {
+        match opts.node.sync {
             SyncMode::Lockstep => lp.lockstep(opts.realtime.then_some(&mut pacer))?,
             SyncMode::Free | SyncMode::Triggered => lp.free(&mut pacer)?,
         }
@@ -371,11 +360,11 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     let recorded = recorder.finish(&lp.events, lp.rows.take(), ended)?;
     let log_rows = recorded.log_rows;
     let mut process = LoopEnd {
-        sync: opts.sync,
-        wait: opts.wait,
+        sync: opts.node.sync,
+        wait: opts.node.wait,
         steps: lp.plant.steps(),
         pacer: pacer.stats(),
-        paced: opts.sync != SyncMode::Lockstep || opts.realtime,
+        paced: opts.node.sync != SyncMode::Lockstep || opts.realtime,
         times: &lp.times,
         peer: &lp.commands,
         lost_timeout: opts.cmd_timeout,
@@ -391,7 +380,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
             ("latency_ns", &lp.latency),
             ("controller_compute_ns", &lp.controller_compute),
         ],
-        export: opts.export_histograms,
+        export: opts.node.export_histograms,
     }
     .figures();
     process.latency_ns = Some(lp.latency.summary());
@@ -440,7 +429,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         })?;
         // The event (a syscall) is for a controller that sleeps until the State comes: in
         // lockstep and triggered, unless both spin. A free controller reads on its own clock.
-        if self.opts.sync != SyncMode::Free && self.opts.wait != WaitStrategy::Spin {
+        if self.opts.node.sync != SyncMode::Free && self.opts.node.wait != WaitStrategy::Spin {
             self.link.wake_peer()?;
         }
         self.seq += 1;
@@ -458,7 +447,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         if k >= self.opts.body.timing.steps {
             f |= flags::END_OF_RUN;
         }
-        if self.opts.sync == SyncMode::Lockstep {
+        if self.opts.node.sync == SyncMode::Lockstep {
             f |= flags::LOCKSTEP;
         }
         f
@@ -494,10 +483,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             return;
         }
         self.frames_refused();
-        let x = self.plant.state();
         self.events.emit(LoopEvent::Status(Status {
-            sim_time: self.plant.time(),
-            steps: self.plant.steps(),
             overruns,
             late: self.commands.late(),
             longest_gap_ns: self.commands.longest_gap(now),
@@ -506,8 +492,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             failsafe: self.failsafe,
             failsafe_entries: self.c.failsafe_entries,
             commands_applied: self.c.applied,
-            position_error_m: Some(self.stats.last_error()),
-            z_m: Some(x[state::Z]),
+            ..body::status(&self.plant, &self.stats)
         }));
     }
 
@@ -578,7 +563,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             if k.is_multiple_of(self.opts.body.timing.ratio) {
                 let (session, link, c, events) =
                     (self.session, &self.link, &mut self.c, &mut self.events);
-                let got = wait_for(link, self.opts.wait, timeout_ns, self.shutdown, |m| {
+                let got = wait_for(link, self.opts.node.wait, timeout_ns, self.shutdown, |m| {
                     c.admit(m, session, seq..seq + 1, events) && m.state_seq == seq
                 })?;
                 match got {
@@ -689,10 +674,12 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 Waited::Interrupted => return Ok(("signal", None)),
                 Waited::TimedOut => {
                     let waited = (monotonic_ns() - arming_since) as f64 / 1e9;
-                    if !self.link.peer_present() || waited > self.opts.peer_timeout.as_secs_f64() {
+                    if !self.link.peer_present()
+                        || waited > self.opts.node.peer_timeout.as_secs_f64()
+                    {
                         return Err(PlantNodeError::NoFirstCommand {
                             waited,
-                            topic: self.opts.topics.rotor_cmd(),
+                            topic: self.opts.node.topics.rotor_cmd(),
                         });
                     }
                 }
@@ -705,7 +692,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         });
         tracing::info!(
             "plant: flying ({}, {} Hz, {} s)",
-            self.opts.sync,
+            self.opts.node.sync,
             self.opts.body.timing.plant_rate_hz,
             self.opts.body.timing.duration_s
         );
@@ -715,7 +702,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         let mut fresh_since_tick = true;
         let mut ended = "completed";
 
-        let triggered = self.opts.sync == SyncMode::Triggered;
+        let triggered = self.opts.node.sync == SyncMode::Triggered;
         let ratio = self.opts.body.timing.ratio;
         // Triggered: how long the plant waits in a tick for the answer to its State.
         let answer_budget = self.opts.body.timing.period_ns() / 2;
@@ -740,9 +727,16 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
                 published = true;
                 let (session, link, c, events) =
                     (self.session, &self.link, &mut self.c, &mut self.events);
-                let got = wait_for(link, self.opts.wait, answer_budget, self.shutdown, |m| {
-                    c.admit(m, session, last_applied_state..seq + 1, events) && m.state_seq == seq
-                })?;
+                let got = wait_for(
+                    link,
+                    self.opts.node.wait,
+                    answer_budget,
+                    self.shutdown,
+                    |m| {
+                        c.admit(m, session, last_applied_state..seq + 1, events)
+                            && m.state_seq == seq
+                    },
+                )?;
                 if let Waited::Got(cmd) = got {
                     self.latency
                         .record(monotonic_ns().saturating_sub(cmd.state_publish_ns));

@@ -84,32 +84,26 @@ impl ControllerProcessArgs {
             Some(s) => Duration::from_secs_f64(s),
             None => default_state_timeout(&course.timing),
         };
-        Ok(ControllerNodeOptions {
-            topics: self.run.topics(),
-            ipc: self.run.ipc(),
-            transport: self.run.transport()?,
-            sync: self.run.pace.sync.into(),
+        let rt = self.rt.request(
             wait,
-            rt: self.rt.request(
-                wait,
-                self.run.pace.sync != super::process_args::SyncArg::Lockstep,
-            ),
+            self.run.pace.sync != super::process_args::SyncArg::Lockstep,
+        );
+        let log = self.out.clone().map(|path| LogOptions {
+            path,
+            decimate: self.decimate,
+        });
+        let recording = self.record.open("controller", self.decimate, &meta)?;
+        Ok(ControllerNodeOptions {
+            node: self.run.node(rt, log, recording)?,
             timing: course.timing,
             state_timeout,
-            peer_timeout: self.run.pace.peer_timeout(),
-            export_histograms: self.run.pace.histograms,
-            log: self.out.clone().map(|path| LogOptions {
-                path,
-                decimate: self.decimate,
-            }),
-            recording: self.record.open("controller", self.decimate, &meta)?,
         })
     }
 
     /// Runs `ctl` as the controller process; how its run ended.
     pub fn run<C: Controller>(&self, course: &Course, ctl: &mut C) -> Result<String, Failure> {
         let opts = self.options(course, ctl.name())?;
-        opts.ipc.config().map_err(input)?;
+        opts.node.ipc.config().map_err(input)?;
         let shutdown = Shutdown::on_signals().map_err(runtime)?;
         let report = node::run(ctl, &opts, &shutdown).map_err(super::node_failure)?;
         if self.json {

@@ -87,16 +87,16 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
         args.run.pace.sync_name(),
     );
     let recording = args.record.open("plant", args.decimate, &meta)?;
+    let log = args.out.clone().map(|path| LogOptions {
+        path,
+        decimate: args.decimate,
+    });
+    let rt = args
+        .rt
+        .request(wait, sync != SyncMode::Lockstep || args.realtime);
     Ok(PlantNodeOptions {
-        topics: args.run.topics(),
-        ipc: args.run.ipc(),
-        transport: args.run.transport()?,
-        sync,
+        node: args.run.node(rt, log, recording)?,
         realtime: args.realtime,
-        wait,
-        rt: args
-            .rt
-            .request(wait, sync != SyncMode::Lockstep || args.realtime),
         // The real-time rigs have a floor (a motors-off failsafe is a fall to it, not a fall
         // without end); lockstep is the reproduction of `hil sim`, in the paper's free space.
         body: flight.body(sync != SyncMode::Lockstep),
@@ -105,20 +105,13 @@ pub fn options(args: &PlantArgs) -> Result<PlantNodeOptions, Failure> {
             FailsafeArg::Hold => FailsafeMode::Hold,
             FailsafeArg::Zero => FailsafeMode::Zero,
         },
-        peer_timeout: args.run.pace.peer_timeout(),
-        export_histograms: args.run.pace.histograms,
-        log: args.out.clone().map(|path| LogOptions {
-            path,
-            decimate: args.decimate,
-        }),
-        recording,
     })
 }
 
 /// Runs the plant; how its run ended.
 pub fn run(args: PlantArgs) -> Result<String, Failure> {
     let opts = options(&args)?;
-    opts.ipc.config().map_err(input)?;
+    opts.node.ipc.config().map_err(input)?;
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
     let report = node::run(&opts, &shutdown).map_err(super::node_failure)?;
     if args.json {

@@ -372,6 +372,28 @@ impl RunArgs {
         Ok(self.carrier.transport(&self.domain.run_id))
     }
 
+    /// What a node of this run is run with: these options, the real-time request `rt`, and
+    /// what it records.
+    pub fn node(
+        &self,
+        rt: hil_loop::rt::RtRequest,
+        log: Option<hil_record::log_writer::LogOptions>,
+        recording: Option<hil_record::recording::Recording>,
+    ) -> Result<hil_node::options::NodeOptions, super::Failure> {
+        Ok(hil_node::options::NodeOptions {
+            topics: self.topics(),
+            ipc: self.ipc(),
+            transport: self.transport()?,
+            sync: self.pace.sync.into(),
+            wait: self.pace.wait.into(),
+            rt,
+            peer_timeout: self.pace.peer_timeout(),
+            export_histograms: self.pace.histograms,
+            log,
+            recording,
+        })
+    }
+
     /// The same options as arguments, for a supervisor to pass on.
     pub fn to_args(&self) -> Vec<String> {
         let mut v = self.domain.to_args();

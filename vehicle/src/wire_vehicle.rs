@@ -13,7 +13,6 @@ use hil_loop::pacer::{Pacer, PacerConfig};
 use hil_loop::shutdown::Shutdown;
 use hil_loop::sync::SyncMode;
 use hil_plant::plant::Plant;
-use hil_plant::state;
 use hil_record::events::{EventSink, LoopEvent, Status};
 use hil_record::flight_channels::StepFigures;
 use hil_record::flight_stats::FlightStats;
@@ -227,18 +226,10 @@ impl Vehicle<'_> {
             return;
         }
         self.events.emit(LoopEvent::Status(Status {
-            sim_time: self.plant.time(),
-            steps: self.plant.steps(),
             overruns: self.overruns,
-            late: 0,
-            longest_gap_ns: 0,
-            stale: 0,
-            rejected: 0,
             failsafe: !self.armed,
-            failsafe_entries: 0,
             commands_applied: self.commands - self.disarmed,
-            position_error_m: Some(self.stats.last_error()),
-            z_m: Some(self.plant.state()[state::Z]),
+            ..body::status(&self.plant, &self.stats)
         }));
     }
 

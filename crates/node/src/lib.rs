@@ -8,7 +8,8 @@
 //! session, replays, gaps), step, publish, watch the peer's silence (`hil_loop::freshness`),
 //! say how it goes every 100 ms ([`status::StatusTimer`]), and at the end measure the loop
 //! the same way for every node ([`figures`]) and close the record. Each node supplies only what
-//! differs: what it steps, what it publishes, what it admits.
+//! differs: what it steps, what it publishes, what it admits. What every node is run with is
+//! one [`options::NodeOptions`].
 //!
 //! Owns: the shape. May import the loop's parts, the messages and transports, and the record;
 //! never a plant, a law or a wire protocol, which sit above it.
@@ -25,6 +26,7 @@
 
 pub mod connect;
 pub mod figures;
+pub mod options;
 pub mod peer;
 pub mod recorder;
 pub mod status;

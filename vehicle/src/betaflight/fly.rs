@@ -577,18 +577,12 @@ impl Fly<'_> {
             return;
         }
         self.events.emit(LoopEvent::Status(Status {
-            sim_time: self.plant.time(),
-            steps: self.plant.steps(),
             overruns: self.overruns,
-            late: 0,
-            longest_gap_ns: 0,
-            stale: 0,
             rejected: self.motor_refused,
             failsafe: self.lost,
             failsafe_entries: self.failsafe_entries,
             commands_applied: self.commands - self.disarmed_commands,
-            position_error_m: Some(self.stats.last_error()),
-            z_m: Some(self.plant.state()[state::Z]),
+            ..body::status(&self.plant, &self.stats)
         }));
     }
 }
