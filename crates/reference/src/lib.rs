@@ -1,6 +1,9 @@
 //! References: the paper's waypoints as quintic (minimum-jerk) segments or as steps, or a user's
 //! waypoint file, with analytic velocity, acceleration and jerk.
 //!
+//! Owns: what a vehicle is asked to fly, as arithmetic of time. Imports no crate of the rig, so
+//! the laws, the plant's start point and the record of a flight all read the same reference.
+//!
 //! ```
 //! use hil_reference::Reference;
 //!

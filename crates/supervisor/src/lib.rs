@@ -9,6 +9,10 @@
 //! kept), so that no pipe fills while another child is waited for. Dropping the supervisor
 //! kills every child still running: nothing is left behind.
 //!
+//! Owns: the processes of a run, seen from outside. It knows the events' format (`hil-record`)
+//! and nothing else of the rig: it never opens a transport or steps a loop, so a program of the
+//! user's, in any language, is supervised like ours.
+//!
 //! ```no_run
 //! use std::time::Duration;
 //! use hil_supervisor::{ChildSpec, StderrTo, Supervisor};
