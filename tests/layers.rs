@@ -172,29 +172,32 @@ fn ident_at(s: &str) -> &str {
     &s[..end]
 }
 
-/// The first-level names of the paths at `s`: `a::b` gives [a], `{a::b, c}` gives [a, c].
-fn names_at(s: &str) -> Vec<String> {
-    if let Some(rest) = s.strip_prefix('{') {
-        let mut out = Vec::new();
-        let mut depth = 0;
-        let mut start = true;
-        for (i, ch) in rest.char_indices() {
-            match ch {
-                '{' => depth += 1,
-                '}' if depth == 0 => break,
-                '}' => depth -= 1,
-                ',' if depth == 0 => start = true,
-                c if start && (c.is_alphanumeric() || c == '_') => {
-                    out.push(ident_at(&rest[i..]).to_owned());
-                    start = false;
-                }
-                _ => {}
+/// The paths at `s`, one per item: `a::b;` gives [a::b], `{a::X, b::{Y, Z}, c}` gives
+/// [a::X, b::{Y, Z}, c] (each resolved as deep as it names modules).
+fn paths_at(s: &str) -> Vec<&str> {
+    let Some(rest) = s.strip_prefix('{') else {
+        return vec![s];
+    };
+    let mut out = Vec::new();
+    let mut depth = 0;
+    let mut start = 0;
+    for (i, ch) in rest.char_indices() {
+        match ch {
+            '{' => depth += 1,
+            '}' if depth == 0 => {
+                out.push(rest[start..i].trim());
+                break;
             }
+            '}' => depth -= 1,
+            ',' if depth == 0 => {
+                out.push(rest[start..i].trim());
+                start = i + 1;
+            }
+            _ => {}
         }
-        out
-    } else {
-        vec![ident_at(s).to_owned()]
     }
+    out.retain(|p| !p.is_empty());
+    out
 }
 
 impl Crate {
@@ -298,8 +301,8 @@ impl Crate {
                     !(before.is_alphanumeric() || before == '_' || before == '$')
                 };
                 if ours {
-                    for name in names_at(after) {
-                        if let Some(m) = self.resolve(&base, &name) {
+                    for path in paths_at(after) {
+                        if let Some(m) = self.resolve(&base, path) {
                             out.insert(m);
                         }
                     }
@@ -401,9 +404,9 @@ fn the_circle_finder_finds_a_circle_through_three_files() {
 }
 
 #[test]
-fn a_grouped_import_names_each_module_it_takes_from() {
-    assert_eq!(names_at("{a::X, b::{Y, Z}, c}"), ["a", "b", "c"]);
-    assert_eq!(names_at("law::Command;"), ["law"]);
+fn a_grouped_import_names_each_path_it_takes() {
+    assert_eq!(paths_at("{a::X, b::{Y, Z}, c}"), ["a::X", "b::{Y, Z}", "c"]);
+    assert_eq!(paths_at("law::Command;"), ["law::Command;"]);
 }
 
 #[test]

@@ -13,7 +13,7 @@ use hil_loop::histogram::LatencyHistogram;
 use hil_loop::pacer::{DEFAULT_SPIN_MARGIN_NS, Pacer, PacerConfig, WaitStrategy};
 use hil_loop::rt::{self, RtRequest};
 
-use crate::BenchError;
+use crate::error::BenchError;
 
 /// Round trips not recorded while the caches and the connection warm up.
 const WARM_UP: u64 = 1_000;
@@ -288,4 +288,9 @@ pub fn timer_loop(
         Some(pacer.stats().wake_late.inner().clone())
     });
     handle.join().ok().flatten().unwrap_or_else(empty)
+}
+
+/// The key of a paced floor: `RATE/WAIT`, the rate in Hz as written (`1000/hybrid`).
+pub fn paced_key(rate_hz: f64, wait: &str) -> String {
+    format!("{rate_hz}/{wait}")
 }

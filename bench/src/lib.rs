@@ -10,6 +10,7 @@
 //! resolution; no single timing is reported.
 
 pub mod case;
+pub mod error;
 pub mod floor;
 pub mod hgrm;
 pub mod machine;
@@ -19,45 +20,15 @@ pub mod report;
 pub mod runner;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use hdrhistogram::Histogram;
-use thiserror::Error;
 
 use case::Case;
+pub use error::BenchError;
+pub use floor::paced_key;
 use report::{BenchReport, CaseReport, Floor, Settings};
 use runner::{CaseResult, RunOptions};
-
-#[derive(Debug, Error)]
-pub enum BenchError {
-    #[error(transparent)]
-    Spawn(#[from] hil_supervisor::SupervisorError),
-    #[error("case {case}: the {role} failed: {message}")]
-    Case {
-        case: String,
-        role: String,
-        message: String,
-    },
-    #[error("the floor measurement failed: {0}")]
-    Floor(String),
-    #[error("cannot write {path}: {source}")]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("cannot draw {path}: {message}")]
-    Plot { path: PathBuf, message: String },
-}
-
-impl BenchError {
-    /// The error as a case's report says it (without the case's name, which the row has).
-    pub fn in_case(&self) -> String {
-        match self {
-            BenchError::Case { role, message, .. } => format!("the {role} failed: {message}"),
-            other => other.to_string(),
-        }
-    }
-}
 
 /// What a benchmark runs.
 #[derive(Debug, Clone)]
@@ -90,11 +61,6 @@ fn paced_waits(cases: &[Case]) -> Vec<String> {
         }
     }
     waits
-}
-
-/// The key of a paced floor: `RATE/WAIT`, the rate in Hz as written (`1000/hybrid`).
-pub fn paced_key(rate_hz: f64, wait: &str) -> String {
-    format!("{rate_hz}/{wait}")
 }
 
 /// Runs the floor, then every case; `progress(done, total, what)` after each step. A case that

@@ -306,7 +306,7 @@ pub fn against_floor(cases: &mut [CaseReport], floor: &Floor, rate_hz: f64) {
             .then(|| {
                 floor
                     .paced_round_trip_ns
-                    .get(&crate::paced_key(rate_hz, &c.wait))
+                    .get(&crate::floor::paced_key(rate_hz, &c.wait))
             })
             .flatten();
         if let Some(f) = &mut c.figures {

@@ -13,8 +13,8 @@ use hil_loop::histogram::LatencyHistogram;
 use hil_supervisor::{ChildId, ChildSpec, Finished, Supervisor, Usage};
 use serde_json::Value;
 
-use crate::BenchError;
 use crate::case::Case;
+use crate::error::BenchError;
 
 /// How long the processes of a case wait for each other to appear (s).
 const PEER_TIMEOUT_S: &str = "20";

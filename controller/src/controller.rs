@@ -23,10 +23,32 @@
 //! assert!(c.reference(0.0).is_none());
 //! ```
 
-use hil_plant::{RotorSpeeds, State};
+use hil_plant::{Inputs, RotorSpeeds, State};
 
-use crate::law::Command;
 use crate::reference::RefSample;
+
+/// What one controller step produces.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    /// Rotor speeds to apply (rad/s), within [0, Ω_max].
+    pub omega: RotorSpeeds,
+    /// The thrust and moments the law asked for, before the rotor limits.
+    pub requested: Inputs,
+    /// Some rotor speed was clamped to its limits (or the request was not finite).
+    pub saturated: bool,
+}
+
+impl Command {
+    /// Just these rotor speeds: the thrust and moments asked for are not known (NaN in the log),
+    /// nothing saturated.
+    pub fn rotor_speeds(omega: RotorSpeeds) -> Self {
+        Self {
+            omega,
+            requested: [f64::NAN; 4],
+            saturated: false,
+        }
+    }
+}
 
 /// A controller: the rotor speeds answering each State. It may keep state between calls (an
 /// integrator, a filter, the last time): [`Controller::step`] is called once per answered State,

@@ -9,6 +9,7 @@ use hil_plant::{Inputs, Mixer, Params, RotorSpeeds, State};
 use thiserror::Error;
 
 use crate::config::ControllerConfig;
+use crate::controller::{Command, Controller};
 use crate::dlqr::{self, DlqrDesign, DlqrLaw};
 use crate::error::DesignError;
 use crate::fl::{self, FlGains, FlLaw};
@@ -142,29 +143,6 @@ impl Law {
     }
 }
 
-/// What one controller step produces.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Command {
-    /// Rotor speeds to apply (rad/s), within [0, Ω_max].
-    pub omega: RotorSpeeds,
-    /// The thrust and moments the law asked for, before the rotor limits.
-    pub requested: Inputs,
-    /// Some rotor speed was clamped to its limits (or the request was not finite).
-    pub saturated: bool,
-}
-
-impl Command {
-    /// Just these rotor speeds: the thrust and moments asked for are not known (NaN in the log),
-    /// nothing saturated.
-    pub fn rotor_speeds(omega: RotorSpeeds) -> Self {
-        Self {
-            omega,
-            requested: [f64::NAN; 4],
-            saturated: false,
-        }
-    }
-}
-
 /// The paper's controller: a law, its reference and the nominal mixer. `step` allocates nothing.
 ///
 /// ```
@@ -240,7 +218,7 @@ impl PaperController {
     }
 }
 
-impl crate::Controller for PaperController {
+impl Controller for PaperController {
     fn name(&self) -> &str {
         self.kind.name()
     }

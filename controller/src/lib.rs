@@ -48,7 +48,7 @@ pub mod tracking;
 pub use hil_reference as reference;
 
 pub use config::{ConfigError, ControllerConfig};
-pub use controller::Controller;
+pub use controller::{Command, Controller};
 pub use error::DesignError;
-pub use law::{Command, Design, Law, LawKind, PaperController};
+pub use law::{Design, Law, LawKind, PaperController};
 pub use reference::{RefSample, Reference, ReferenceError};

@@ -10,7 +10,7 @@ use hil_bench::{BenchOptions, report};
 use hil_link::ipc::IpcOptions;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{Failure, input, runtime};
+use super::failure::{Failure, input, runtime};
 
 const LAWS: [&str; 4] = ["lqr", "dlqr", "fl", "lqi"];
 const SYNCS: [&str; 2] = ["free", "triggered"];
@@ -77,13 +77,13 @@ pub struct BenchArgs {
     #[arg(long, value_name = "US", value_parser = clap::value_parser!(i32).range(0..), allow_hyphen_values = true)]
     pub cpu_dma_latency: Option<i32>,
     /// Write every histogram's percentiles and the machine description here.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Write one HdrHistogram percentile-distribution file (.hgrm, µs) per histogram here.
-    #[arg(long, value_name = "DIR", value_parser = super::output_dir)]
+    #[arg(long, value_name = "DIR", value_parser = super::paths::output_dir)]
     pub hgrm: Option<PathBuf>,
     /// Draw latency against percentile, one line per case.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
     /// The iceoryx2 domain of the benchmark.
     #[arg(long, default_value = "hil_bench_", value_name = "PREFIX")]

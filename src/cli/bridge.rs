@@ -17,11 +17,11 @@ use hil_vehicle::betaflight::pilot::PilotSpec;
 use hil_vehicle::betaflight::report::BetaflightFigures;
 use hil_vehicle::{self as vehicle, VehicleOptions};
 
+use super::failure::{Failure, input, runtime};
 use super::flight_args::FlightArgs;
 use super::process_args::{
     BridgeTransportArgs, DomainArgs, EventsArgs, LoopArgs, RecordArgs, RtArgs, recording_meta,
 };
-use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ProtocolArg {
@@ -217,7 +217,7 @@ pub struct VehicleArgs {
     #[arg(long, value_name = "DURATION", value_parser = duration, allow_hyphen_values = true)]
     pub cmd_timeout: Option<Duration>,
     /// Write the run log (the CSV of `hil sim`) here.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
     pub decimate: u64,

@@ -8,8 +8,8 @@ use hil_link::ipc::{
 };
 use serde_json::json;
 
+use super::failure::{Failure, input, runtime};
 use super::process_args::iox2_root;
-use super::{Failure, input, runtime};
 
 /// Remove the resources of the dead iceoryx2 nodes of one domain (processes killed before they
 /// could clean up), then the domain's management segment once no node is left. A live node,

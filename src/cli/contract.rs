@@ -5,8 +5,8 @@ use std::fmt::Write as _;
 use clap::Args;
 use hil_link::contract::{Contract, Message};
 
+use super::failure::{Failure, input};
 use super::process_args::DomainArgs;
-use super::{Failure, input};
 
 /// Print the contract a controller of any language signs: the State and RotorCommand byte by
 /// byte with their type names, the flags, the topics and event services of the run, the service

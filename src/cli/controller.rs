@@ -11,10 +11,10 @@ use hil_controller::node::{self, ControllerNodeOptions, default_state_timeout};
 use hil_loop::shutdown::Shutdown;
 use hil_record::log_writer::LogOptions;
 
+use super::failure::{Failure, input, runtime};
 use super::flight_args::{CourseArgs, LawArg};
 use super::process_args::{EventsArgs, RecordArgs, RtArgs, RunArgs, recording_meta, seconds};
 use super::report::{controller_json, loop_table};
-use super::{Failure, input, runtime};
 use crate::sim::Course;
 
 /// Run the controller process: the law answering every State of the plant with a
@@ -58,7 +58,7 @@ pub struct ControllerProcessArgs {
     pub state_timeout: Option<f64>,
     /// Write the controller's run log here: per answered State, the state as received, the
     /// reference, and the thrust/moments and rotor speeds commanded (the CSV of `hil sim`).
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     /// Keep every Nth answered State in the log.
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
@@ -105,7 +105,7 @@ impl ControllerProcessArgs {
         let opts = self.options(course, ctl.name())?;
         opts.node.ipc.config().map_err(input)?;
         let shutdown = Shutdown::on_signals().map_err(runtime)?;
-        let report = node::run(ctl, &opts, &shutdown).map_err(super::node_failure)?;
+        let report = node::run(ctl, &opts, &shutdown).map_err(super::failure::node_failure)?;
         if self.json {
             let v = controller_json(ctl.name(), &report);
             super::stdout::json(&v)?;
@@ -177,9 +177,9 @@ where
         Ok(cli) => cli,
         Err(e) => e.exit(),
     };
-    super::init_logging();
+    super::logging::init_logging();
     let args = cli.process;
-    let outcome = super::process("controller", &args.events.clone(), || {
+    let outcome = super::process::run("controller", &args.events.clone(), || {
         let course = args.course.course()?;
         let mut ctl = make(&course).map_err(input)?;
         args.run(&course, &mut ctl)

@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use hil_controller::{LawKind, Reference};
 
-use super::{Failure, input};
+use super::failure::{Failure, input};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum LawArg {

@@ -9,8 +9,8 @@ use hil_controller::gains::GainsReport;
 use hil_controller::{Design, LawKind};
 use hil_plant::state::STATE_NAMES;
 
+use super::failure::{Failure, input};
 use super::flight_args::LawArg;
-use super::{Failure, input};
 
 /// Design a law and print its gains, the closed-loop eigenvalues of the hover linearization and
 /// the Riccati residual.

@@ -8,11 +8,11 @@ use hil_loop::shutdown::Shutdown;
 use hil_loop::sync::SyncMode;
 use hil_plant::node::{self, FailsafeMode, LogOptions, PlantNodeOptions};
 
+use super::failure::{Failure, input, runtime};
 use super::flight_args::FlightArgs;
 use super::process_args::{EventsArgs, RecordArgs, RtArgs, RunArgs, recording_meta, seconds};
 use super::report::{loop_table, plant_json};
 use super::sim::summary_table_titled;
-use super::{Failure, input, runtime};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum FailsafeArg {
@@ -56,7 +56,7 @@ pub struct PlantArgs {
     #[arg(long, value_enum, default_value = "hold")]
     pub failsafe: FailsafeArg,
     /// Write the run log (the CSV of `hil sim`) here.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     /// Keep every Nth plant step in the log.
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
@@ -113,7 +113,7 @@ pub fn run(args: PlantArgs) -> Result<String, Failure> {
     let opts = options(&args)?;
     opts.node.ipc.config().map_err(input)?;
     let shutdown = Shutdown::on_signals().map_err(runtime)?;
-    let report = node::run(&opts, &shutdown).map_err(super::node_failure)?;
+    let report = node::run(&opts, &shutdown).map_err(super::failure::node_failure)?;
     if args.json {
         super::stdout::json(&plant_json(&report))?;
     } else {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use crate::runlog;
 use clap::Args;
 
-use super::{Failure, input, runtime};
+use super::failure::{Failure, input, runtime};
 
 /// Draw the paper's figures (x, y, z against the reference; φ, θ, ψ; the path; the rotor
 /// speeds) from a run log.
@@ -20,7 +20,7 @@ pub struct PlotArgs {
     #[arg(value_name = "RUN.csv|RUN.mcap")]
     pub log: PathBuf,
     /// The PNG to write.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.png")]
     pub out: PathBuf,
     /// Title over the figure (default: the log's file name).
     #[arg(long)]

@@ -88,7 +88,7 @@ pub struct BridgeTransportArgs {
 
 impl BridgeTransportArgs {
     /// Zenoh's endpoints, or `None` for iceoryx2; refused (exit code 2) if not built.
-    pub fn zenoh(&self) -> Result<Option<ZenohEndpoints>, super::Failure> {
+    pub fn zenoh(&self) -> Result<Option<ZenohEndpoints>, super::failure::Failure> {
         match self.transport {
             BridgeTransportArg::Iceoryx2 => Ok(None),
             BridgeTransportArg::Zenoh => {
@@ -103,9 +103,9 @@ impl BridgeTransportArgs {
 pub const ZENOH_BUILT: bool = cfg!(feature = "zenoh");
 
 /// `--transport zenoh` in a build without the feature: a clear refusal, exit code 2.
-pub fn refuse_unbuilt_zenoh(t: TransportArg) -> Result<(), super::Failure> {
+pub fn refuse_unbuilt_zenoh(t: TransportArg) -> Result<(), super::failure::Failure> {
     if t == TransportArg::Zenoh && !ZENOH_BUILT {
-        return Err(super::input(anyhow::anyhow!(
+        return Err(super::failure::input(anyhow::anyhow!(
             "--transport zenoh: this `hil` was built without Zenoh (the cargo feature `zenoh`); \
              build it with `cargo build --release --features zenoh` (docs/two-hosts.md)"
         )));
@@ -257,7 +257,7 @@ pub struct TransportArgs {
     #[arg(long, default_value_t = 47800, value_name = "PORT", value_parser = clap::value_parser!(u16).range(1..65535), allow_hyphen_values = true)]
     pub udp_port: u16,
     /// `--transport uds`: the folder of the two socket files (default: the temp folder).
-    #[arg(long, value_name = "DIR", value_parser = super::existing_dir)]
+    #[arg(long, value_name = "DIR", value_parser = super::paths::existing_dir)]
     pub uds_dir: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -367,7 +367,7 @@ impl RunArgs {
         self.domain.ipc()
     }
     /// The transport, refused (exit code 2) if this build cannot carry it.
-    pub fn transport(&self) -> Result<Transport, super::Failure> {
+    pub fn transport(&self) -> Result<Transport, super::failure::Failure> {
         refuse_unbuilt_zenoh(self.carrier.transport)?;
         Ok(self.carrier.transport(&self.domain.run_id))
     }
@@ -379,7 +379,7 @@ impl RunArgs {
         rt: hil_loop::rt::RtRequest,
         log: Option<hil_record::log_writer::LogOptions>,
         recording: Option<hil_record::recording::Recording>,
-    ) -> Result<hil_node::options::NodeOptions, super::Failure> {
+    ) -> Result<hil_node::options::NodeOptions, super::failure::Failure> {
         Ok(hil_node::options::NodeOptions {
             topics: self.topics(),
             ipc: self.ipc(),
@@ -409,15 +409,15 @@ impl RunArgs {
 #[derive(Debug, Clone, Args)]
 pub struct EventsArgs {
     /// Append the process's events here, one JSON object per line (see docs/events.md).
-    #[arg(long, value_name = "FILE.jsonl", env = hil_record::events::EVENTS_ENV, value_parser = super::output_file)]
+    #[arg(long, value_name = "FILE.jsonl", env = hil_record::events::EVENTS_ENV, value_parser = super::paths::output_file)]
     pub events: Option<std::path::PathBuf>,
 }
 
 impl EventsArgs {
     /// Opens the events output of process `role`.
-    pub fn open(&self, role: &'static str) -> Result<(), super::Failure> {
+    pub fn open(&self, role: &'static str) -> Result<(), super::failure::Failure> {
         hil_record::events::init_output(role, self.events.as_deref())
-            .map_err(|e| super::input(anyhow::Error::new(e).context("--events")))
+            .map_err(|e| super::failure::input(anyhow::Error::new(e).context("--events")))
     }
 }
 
@@ -531,7 +531,7 @@ pub struct RecordArgs {
     /// Record the flight into this MCAP file (Foxglove, PlotJuggler, any MCAP reader): the state,
     /// the reference, the rotor command, the loop's figures of every step and the events,
     /// written off the loop; every `--decimate`-th step.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.mcap")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.mcap")]
     pub mcap: Option<std::path::PathBuf>,
     /// Serve the flight live to Foxglove (WebSocket, foxglove.websocket.v1) on ADDR; without a
     /// value 127.0.0.1:8765. Loopback unless another address is given.
@@ -550,7 +550,7 @@ impl RecordArgs {
         role: &str,
         decimate: u64,
         meta: &std::collections::BTreeMap<String, String>,
-    ) -> Result<Option<hil_record::recording::Recording>, super::Failure> {
+    ) -> Result<Option<hil_record::recording::Recording>, super::failure::Failure> {
         let live = self
             .foxglove
             .map(|addr| hil_record::recording::LiveOptions {
@@ -564,7 +564,7 @@ impl RecordArgs {
                 } else {
                     "--mcap"
                 };
-                super::input(anyhow::Error::new(e).context(what))
+                super::failure::input(anyhow::Error::new(e).context(what))
             })
     }
 

@@ -16,12 +16,12 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 
 use super::controller_cmd::ControllerCmd;
+use super::failure::{Failure, input, runtime};
 use super::flight_args::FlightArgs;
 use super::plant::FailsafeArg;
 use super::process_args::{RecordArgs, RunArgs, seconds};
 use super::report::loop_table_json;
 use super::sim::summary_table_titled;
-use super::{Failure, input, runtime};
 
 /// Fly the plant and the controller as two processes over iceoryx2 shared memory, and report
 /// the flight and each loop's timing.
@@ -71,7 +71,7 @@ pub struct RunCmdArgs {
     #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub state_timeout: Option<f64>,
     /// Write the plant's run log here.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     /// Keep every Nth plant step in the log.
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
@@ -80,7 +80,7 @@ pub struct RunCmdArgs {
     #[arg(long)]
     pub json: bool,
     /// Draw the paper's figures of this flight into a PNG.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
     /// The plant records (`--mcap`) and serves the live view (`--foxglove`): its State, the
     /// reference, the command it applies with the controller's compute time, its loop figures

@@ -9,8 +9,8 @@ use clap::Args;
 use hil_record::flight_channels::{Sample, StepFigures};
 use hil_record::mcap_log::McapLog;
 
+use super::failure::{Failure, input, runtime};
 use super::flight_args::FlightArgs;
-use super::{Failure, input, runtime};
 
 /// Fly the plant and the controller in one process, as fast as possible (the reference run).
 #[derive(Debug, Args)]
@@ -23,7 +23,7 @@ pub struct SimArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
     /// Write the run log (CSV, one row per plant step) here.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.csv")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     /// Keep every Nth plant step in the log and the plot.
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
@@ -32,11 +32,11 @@ pub struct SimArgs {
     #[arg(long)]
     pub json: bool,
     /// Draw the paper's figures of this flight into a PNG.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.png")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
     /// Record the flight into this MCAP file (Foxglove, PlotJuggler, any MCAP reader): the
     /// state, the reference and the rotor command of every `--decimate`-th step.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.mcap")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.mcap")]
     pub mcap: Option<PathBuf>,
 }
 

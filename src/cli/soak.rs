@@ -28,9 +28,9 @@ use hil_supervisor::{ChildId, ChildSpec, Finished, StderrTo, Supervisor};
 use serde::Serialize;
 use serde_json::Value;
 
+use super::failure::{Failure, input, runtime};
 use super::flight_args::{LawArg, law_name};
 use super::process_args::{iox2_root, seconds};
-use super::{Failure, input, runtime};
 
 /// A rig flies again when its tracking error is below this (m) ...
 pub const RECOVERED_ERROR_M: f64 = 0.2;
@@ -104,7 +104,7 @@ pub struct SoakArgs {
     pub seed: u64,
     /// Where every process's run log, events and stderr go (default: a temporary folder,
     /// removed).
-    #[arg(long, value_name = "DIR", value_parser = super::output_dir)]
+    #[arg(long, value_name = "DIR", value_parser = super::paths::output_dir)]
     pub out_dir: Option<PathBuf>,
     #[arg(long, default_value = "hilsoak_", value_name = "PREFIX")]
     pub iox2_prefix: String,

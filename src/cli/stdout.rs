@@ -6,7 +6,7 @@ use std::io::{ErrorKind, Write};
 
 use anyhow::Context;
 
-use super::{Failure, runtime};
+use super::failure::{Failure, runtime};
 
 /// Writes `text` to stdout and flushes it; a closed stdout is not an error.
 pub fn print(text: &str) -> Result<(), Failure> {

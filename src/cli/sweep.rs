@@ -12,8 +12,8 @@ use hil_controller::{LawKind, Reference};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
+use super::failure::{Failure, input, runtime};
 use super::flight_args::LawArg;
-use super::{Failure, input, runtime};
 
 const ALL_LAWS: [LawArg; 5] = [
     LawArg::Lqr,
@@ -94,10 +94,10 @@ pub struct SweepArgs {
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1024), allow_hyphen_values = true)]
     pub jobs: Option<u64>,
     /// Write the runs (and margins) as JSON here.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Draw the heat map of RMS error per law over the first two keys into a PNG.
-    #[arg(long, value_parser = super::output_file, value_name = "FILE.png", conflicts_with = "margin")]
+    #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.png", conflicts_with = "margin")]
     pub plot: Option<PathBuf>,
 }
 
