@@ -26,6 +26,21 @@ pub struct BodyOptions {
     pub law: String,
 }
 
+impl BodyOptions {
+    /// What a flight of `plant` on these options came to, in `wall_s` seconds.
+    pub fn summary(&self, plant: &Plant, stats: &FlightStats, wall_s: f64) -> FlightSummary {
+        summary(
+            self.law.clone(),
+            self.reference.name().to_owned(),
+            &self.timing,
+            self.timing.control_rate_hz,
+            plant,
+            stats,
+            wall_s,
+        )
+    }
+}
+
 /// The plant at rest where the reference starts, stepped at the plant rate.
 pub fn at_start(o: &BodyOptions) -> Result<Plant, PlantError> {
     let start = o.reference.start();

@@ -390,15 +390,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     process.failsafe_entries = Some(lp.c.failsafe_entries);
     process.failsafe_exits = Some(lp.c.failsafe_exits);
     process.longest_failsafe_ns = Some(lp.c.longest_failsafe_ns);
-    let summary = body::summary(
-        opts.body.law.clone(),
-        opts.body.reference.name().to_owned(),
-        &opts.body.timing,
-        opts.body.timing.control_rate_hz,
-        &lp.plant,
-        &lp.stats,
-        wall,
-    );
+    let summary = opts.body.summary(&lp.plant, &lp.stats, wall);
     drop(lp);
     drop(grant);
     Ok(PlantReport {

@@ -102,15 +102,7 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
     let ended = ended?;
     let recorded = recorder.finish(&v.events, v.rows.take(), ended)?;
     Ok(VehicleReport {
-        summary: body::summary(
-            opts.body.law.clone(),
-            opts.body.reference.name().to_owned(),
-            &opts.body.timing,
-            opts.body.timing.control_rate_hz,
-            &v.plant,
-            &v.stats,
-            wall,
-        ),
+        summary: opts.body.summary(&v.plant, &v.stats, wall),
         protocol: opts.protocol.name(),
         link: v.wire.describe(),
         sync: opts.sync.to_string(),
