@@ -262,6 +262,14 @@ impl Crate {
         Some(cur)
     }
 
+    /// Module → the modules of this crate it imports.
+    fn graph(&self) -> BTreeMap<Vec<String>, BTreeSet<Vec<String>>> {
+        self.modules
+            .iter()
+            .map(|(m, f)| (m.clone(), self.imports(m, f)))
+            .collect()
+    }
+
     /// The modules of this crate that `file` (module `me`) names.
     fn imports(&self, me: &[String], file: &Path) -> BTreeSet<Vec<String>> {
         let text = fs::read_to_string(file).unwrap();
@@ -369,11 +377,7 @@ fn no_two_files_of_a_crate_import_each_other() {
     for (dir, name) in packages() {
         let src = dir.join("src");
         let krate = Crate::read(&src);
-        let graph: BTreeMap<_, _> = krate
-            .modules
-            .iter()
-            .map(|(m, f)| (m.clone(), krate.imports(m, f)))
-            .collect();
+        let graph = krate.graph();
         for cycle in cycles(&graph) {
             let files: Vec<String> = cycle
                 .iter()
@@ -431,11 +435,7 @@ fn two_files_that_import_each_other_are_found_as_a_circle() {
         "use super::lqr;\n// crate::law is only named in a comment\n",
     );
     let krate = Crate::read(&src);
-    let graph: BTreeMap<_, _> = krate
-        .modules
-        .iter()
-        .map(|(m, f)| (m.clone(), krate.imports(m, f)))
-        .collect();
+    let graph = krate.graph();
     let s = |p: &[&str]| p.iter().map(|x| x.to_string()).collect::<Vec<_>>();
     assert!(graph[&s(&["laws", "fl"])].contains(&s(&["laws", "lqr"])));
     assert!(!graph[&s(&["laws", "fl"])].contains(&s(&["law"])));

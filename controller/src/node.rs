@@ -438,22 +438,16 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
         Ok(())
     }
 
-    /// Frames the link refused since the last look (garbage on the key expression): told as
-    /// one event, counted with the rejected samples.
-    #[inline]
-    fn frames_refused(&mut self) {
-        self.c
-            .refused
-            .tell(&self.link, self.c.rejected, &mut self.events);
-    }
-
     /// Every 100 ms ([`StatusTimer`]): the loop's figures so far, for whoever watches the events.
     #[inline]
     fn status(&mut self, now: u64, overruns: u64) {
         if !self.status.due(now) {
             return;
         }
-        self.frames_refused();
+        // Frames the link refused since the last look (garbage on the key expression): one event.
+        self.c
+            .refused
+            .tell(&self.link, self.c.rejected, &mut self.events);
         self.events.emit(LoopEvent::Status(Status {
             sim_time: self.last_sim_time,
             steps: self.seq,

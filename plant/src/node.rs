@@ -459,22 +459,16 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         }
     }
 
-    /// Frames the link refused since the last look (garbage on the key expression): told as
-    /// one event, counted with the rejected samples.
-    #[inline]
-    fn frames_refused(&mut self) {
-        self.c
-            .refused
-            .tell(&self.link, self.c.rejected, &mut self.events);
-    }
-
     /// Every 100 ms ([`StatusTimer`]): the loop's figures so far, for whoever watches the events.
     #[inline]
     fn status(&mut self, now: u64, overruns: u64) {
         if !self.status.due(now) {
             return;
         }
-        self.frames_refused();
+        // Frames the link refused since the last look (garbage on the key expression): one event.
+        self.c
+            .refused
+            .tell(&self.link, self.c.rejected, &mut self.events);
         self.events.emit(LoopEvent::Status(Status {
             overruns,
             late: self.commands.late(),
