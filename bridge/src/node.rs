@@ -16,8 +16,8 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
-use hil_link::ipc::{IpcError, IpcOptions};
-use hil_link::link::{Link, LinkError, Transport, ZenohEndpoints};
+use hil_link::ipc::IpcOptions;
+use hil_link::link::{Link, Transport, ZenohEndpoints};
 use hil_link::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_link::topics::Topics;
 use hil_link::waiting::{Waited, wait_for};
@@ -27,7 +27,9 @@ use hil_loop::histogram::LatencyHistogram;
 use hil_loop::pacer::WaitStrategy;
 use hil_loop::shutdown::Shutdown;
 use hil_loop::sync::SyncMode;
-use hil_node::connect::{BodySide, ConnectError, OnLink, connect};
+use hil_node::connect::{BodySide, OnLink, connect};
+use hil_node::drive::{Flow, Turn, Turns, drive};
+use hil_node::error::NodeError;
 use hil_node::status::StatusTimer;
 use hil_record::events::{EventSink, LoopEvent, Status, spawn_logger};
 use serde::Serialize;
@@ -78,23 +80,12 @@ pub struct BridgeOptions {
 #[derive(Debug, Error)]
 pub enum BridgeError {
     #[error(transparent)]
-    Ipc(#[from] IpcError),
-    #[error(transparent)]
-    Link(#[from] LinkError),
+    Node(NodeError),
     #[error(transparent)]
     Wire(#[from] WireError),
-    #[error(transparent)]
-    Rt(#[from] hil_loop::rt::RtError),
 }
 
-impl From<ConnectError> for BridgeError {
-    fn from(e: ConnectError) -> Self {
-        match e {
-            ConnectError::Ipc(e) => Self::Ipc(e),
-            ConnectError::Link(e) => Self::Link(e),
-        }
-    }
-}
+hil_node::node_error!(BridgeError);
 
 /// What the bridge reports at the end (`hil bridge --json`).
 #[derive(Debug, Clone, Serialize)]
@@ -169,7 +160,27 @@ struct Bridge<'a, L: Link<StateMsg, RotorCommand>> {
     /// When the bridge went into its failsafe (disarmed after having been armed).
     failsafe_since: Option<u64>,
     status: StatusTimer,
+    /// What the wire is read into.
+    buf: Vec<u8>,
+    /// The newest vehicle state read before the controller came, for its first turn.
+    pending: Option<Observation>,
+    due: Due,
     r: BridgeReport,
+}
+
+/// When the bridge next says what it says on its own clock (`CLOCK_MONOTONIC` ns).
+#[derive(Debug, Clone, Copy, Default)]
+struct Due {
+    /// ArduPilot's physics waits for a first (idle) servo packet; it is sent again until the
+    /// first state comes, in case the physics started after us.
+    start: u64,
+    /// Free: the next command to the vehicle, at the control rate.
+    send: u64,
+    heartbeat: u64,
+    /// While the vehicle is silent (free): the next motors-off.
+    lost_send: u64,
+    /// What the last HEARTBEAT said: a change of arming is told at once, not up to 1 s late.
+    told_armed: bool,
 }
 
 const EVENT_RING: usize = 1024;
@@ -247,6 +258,9 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         events,
         failsafe_since: None,
         status: StatusTimer::default(),
+        buf: vec![0; READ_BUF],
+        pending: None,
+        due: Due::default(),
         r: BridgeReport {
             pid: std::process::id(),
             protocol: opts.protocol.name(),
@@ -463,16 +477,12 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
 
     /// Reads the wire for up to `timeout`; the newest accepted observation, if any.
     #[inline]
-    fn read_wire(
-        &mut self,
-        timeout: Duration,
-        buf: &mut [u8],
-    ) -> Result<Option<Observation>, BridgeError> {
+    fn read_wire(&mut self, timeout: Duration) -> Result<Option<Observation>, BridgeError> {
         let mut newest = None;
-        match self.wire.recv(buf, timeout) {
+        match self.wire.recv(&mut self.buf, timeout) {
             Ok(Some(n)) => {
                 let mut keep = |o| newest = Some(o);
-                self.codec.feed(&buf[..n], &mut keep);
+                self.codec.feed(&self.buf[..n], &mut keep);
                 // A datagram carries whole frames: what it left incomplete is dropped now rather
                 // than joined to the next datagram, where it would hold back or swallow a state.
                 if !self.wire.is_stream() {
@@ -492,10 +502,7 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
     /// are not queued in the kernel to be decoded late: each is dropped and counted once a
     /// newer one comes, and the newest is handed back, for the controller; `None` if the peer
     /// timeout or a signal came first.
-    fn wait_for_controller(
-        &mut self,
-        buf: &mut [u8],
-    ) -> Result<Option<Option<Observation>>, BridgeError> {
+    fn wait_for_controller(&mut self) -> Result<Option<Option<Observation>>, BridgeError> {
         let start = monotonic_ns();
         let mut told = false;
         let mut newest: Option<Observation> = None;
@@ -516,7 +523,7 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             let mut wait = Duration::from_millis(2);
             for _ in 0..PRE_CONTROLLER_READS {
                 let before = self.codec.drops().total() + self.codec.drops().bytes_skipped;
-                let got = self.read_wire(wait, buf)?;
+                let got = self.read_wire(wait)?;
                 let after = self.codec.drops().total() + self.codec.drops().bytes_skipped;
                 if let Some(obs) = got {
                     if newest.replace(obs).is_some() {
@@ -534,149 +541,29 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
     }
 
     fn main_loop(&mut self) -> Result<&'static str, BridgeError> {
-        let mut buf = [0u8; READ_BUF];
-        let Some(mut pending) = self.wait_for_controller(&mut buf)? else {
+        let Some(pending) = self.wait_for_controller()? else {
             return Ok(if self.shutdown.requested() {
                 "signal"
             } else {
                 "no-controller"
             });
         };
+        self.pending = pending;
         // Held until the loop ends: it holds /dev/cpu_dma_latency when asked for.
         let grant = hil_loop::rt::apply(&self.opts.rt)?;
         grant.log();
-        // ArduPilot's physics waits for a first (idle) servo packet; it is sent again until the
-        // first state comes, in case the physics started after us.
-        let mut next_start = monotonic_ns();
-        let period = (1e9 / self.opts.control_rate_hz).round() as u64;
-        let mut next_send = monotonic_ns() + period;
-        let mut next_heartbeat = monotonic_ns();
-        // What the last HEARTBEAT said: a change of arming is told at once, not up to 1 s late.
-        let mut told_armed = false;
-        let mut next_lost_send = 0u64;
-        let lockstep = self.opts.sync == SyncMode::Lockstep;
-        let state_timeout = self.opts.state_timeout.as_nanos() as u64;
-        let cmd_timeout = self.opts.cmd_timeout.as_nanos() as u64;
-        alloc_count::arm();
-        let ended = loop {
-            if self.shutdown.requested() {
-                break "signal";
-            }
-            let now = monotonic_ns();
-            self.status(now);
-            if self.last_obs.is_none() && now >= next_start {
-                self.codec.start(&mut self.out);
-                if !self.out.is_empty() {
-                    self.wire.send(&self.out)?;
-                }
-                next_start = now + 50_000_000;
-            }
-            if now >= next_heartbeat || self.armed() != told_armed {
-                told_armed = self.armed();
-                self.codec.heartbeat(told_armed, &mut self.out);
-                if !self.out.is_empty() {
-                    self.wire.send(&self.out)?;
-                }
-                next_heartbeat = now + 1_000_000_000;
-            }
-            // Free: sleep on the wire until the next send; lockstep: until the next state.
-            let wait_ns = if lockstep {
-                1_000_000
-            } else {
-                next_send.saturating_sub(now)
-            };
-            let obs = match pending.take() {
-                Some(o) => Some(o),
-                None => self.read_wire(Duration::from_nanos(wait_ns), &mut buf)?,
-            };
-            let now = monotonic_ns();
-            if let Some(obs) = obs {
-                if self.state_lost {
-                    self.state_lost = false;
-                    self.events.emit(LoopEvent::PeerBack {
-                        peer: "vehicle",
-                        silent_ns: now.saturating_sub(self.last_obs_ns),
-                    });
-                    let went_back = self.last_obs.is_some_and(|l| obs.time_usec < l.time_usec);
-                    if went_back {
-                        // A restarted vehicle: a new session, so that the controller starts
-                        // afresh on it as on a restarted plant.
-                        self.session = new_session();
-                        self.events
-                            .emit(LoopEvent::PeerRestarted { peer: "vehicle" });
-                    }
-                }
-                self.last_obs = Some(obs);
-                self.last_obs_ns = now;
-                self.r.states += 1;
-                let seq = self.publish(&obs, 0)?;
-                if lockstep {
-                    // One state in, one command out.
-                    let (session, link) = (self.session, &self.link);
-                    let got = wait_for(link, self.opts.wait, cmd_timeout, self.shutdown, |c| {
-                        c.state_session == session && c.state_seq == seq
-                    })?;
-                    let now = monotonic_ns();
-                    match got {
-                        Waited::Got(c) => {
-                            self.take_command(&c, now);
-                        }
-                        Waited::TimedOut => {}
-                        Waited::Interrupted => break "signal",
-                    }
-                    self.check_command_silence(now);
-                    self.actuate(obs.time_usec)?;
-                    self.latency
-                        .record(monotonic_ns() - now.min(self.last_obs_ns));
-                }
-                if self.done(&obs) {
-                    break "duration";
-                }
-            } else if self.last_obs.is_some()
-                && !self.state_lost
-                && now.saturating_sub(self.last_obs_ns) > state_timeout
-            {
-                self.state_lost = true;
-                self.r.state_timeouts += 1;
-                // A vehicle restarted meanwhile counts its time from 0 again.
-                self.codec.restart_clock();
-                let silent = now.saturating_sub(self.last_obs_ns);
-                self.events.emit(LoopEvent::PeerLost {
-                    peer: "vehicle",
-                    silent_ns: silent,
-                    last_step: self.seq,
-                });
-                if let Some(last) = self.last_obs {
-                    self.publish(&last, flags::INVALID)?;
-                }
-                if self.armed() {
-                    self.disarm(now, silent);
-                }
-                let t = self.last_obs.map_or(0, |o| o.time_usec);
-                self.actuate(t)?;
-            }
-            if !lockstep {
-                while let Some(c) = self.link.receive()? {
-                    self.take_command(&c, monotonic_ns());
-                }
-                let now = monotonic_ns();
-                self.check_command_silence(now);
-                if now >= next_send {
-                    // Keep the deadlines absolute; skip the ones missed rather than bursting.
-                    next_send += period * (1 + (now - next_send) / period);
-                    let t = self.last_obs.map_or(0, |o| o.time_usec);
-                    if !self.state_lost {
-                        self.actuate(t)?;
-                    } else if now >= next_lost_send {
-                        // Motors off, repeated now and then: a vehicle restarted behind a
-                        // `udp-listen` link learns from it where the bridge is.
-                        self.actuate(t)?;
-                        next_lost_send = now + LOST_RESEND_NS;
-                    }
-                }
-            }
+        let now = monotonic_ns();
+        self.due = Due {
+            start: now,
+            send: now + self.control_period_ns(),
+            heartbeat: now,
+            lost_send: 0,
+            told_armed: false,
         };
-        self.r.loop_allocations = Some(alloc_count::disarm()).filter(|_| alloc_count::installed());
+        let shutdown = self.shutdown;
+        let ended = drive(self, None, shutdown)?;
+        self.r.loop_allocations = ended.allocations.filter(|_| alloc_count::installed());
+        let ended = ended.how;
         // Motors off on the way out, and tell the controller the run is over.
         self.arming = Arming::Disarmed {
             fresh: 0,
@@ -688,5 +575,161 @@ impl<L: Link<StateMsg, RotorCommand>> Bridge<'_, L> {
             self.publish(&last, flags::END_OF_RUN)?;
         }
         Ok(ended)
+    }
+
+    /// The command period at `--control-rate` (ns).
+    fn control_period_ns(&self) -> u64 {
+        (1e9 / self.opts.control_rate_hz).round() as u64
+    }
+
+    /// Lockstep: the state just published answered by the controller, and its answer sent.
+    #[inline]
+    fn answer_in_lockstep(&mut self, obs: &Observation, seq: u64) -> Result<Flow, BridgeError> {
+        let cmd_timeout = self.opts.cmd_timeout.as_nanos() as u64;
+        let (session, link) = (self.session, &self.link);
+        let got = wait_for(link, self.opts.wait, cmd_timeout, self.shutdown, |c| {
+            c.state_session == session && c.state_seq == seq
+        })?;
+        let now = monotonic_ns();
+        match got {
+            Waited::Got(c) => {
+                self.take_command(&c, now);
+            }
+            Waited::TimedOut => {}
+            Waited::Interrupted => return Ok(Flow::End("signal")),
+        }
+        self.check_command_silence(now);
+        self.actuate(obs.time_usec)?;
+        self.latency
+            .record(monotonic_ns() - now.min(self.last_obs_ns));
+        Ok(Flow::Go)
+    }
+
+    /// The vehicle silent for `state_timeout`: a State marked invalid, motors off.
+    fn vehicle_lost(&mut self, now: u64) -> Result<(), BridgeError> {
+        self.state_lost = true;
+        self.r.state_timeouts += 1;
+        // A vehicle restarted meanwhile counts its time from 0 again.
+        self.codec.restart_clock();
+        let silent = now.saturating_sub(self.last_obs_ns);
+        self.events.emit(LoopEvent::PeerLost {
+            peer: "vehicle",
+            silent_ns: silent,
+            last_step: self.seq,
+        });
+        if let Some(last) = self.last_obs {
+            self.publish(&last, flags::INVALID)?;
+        }
+        if self.armed() {
+            self.disarm(now, silent);
+        }
+        let t = self.last_obs.map_or(0, |o| o.time_usec);
+        self.actuate(t)
+    }
+
+    /// A vehicle state read at `now`: back from silence (a restart?), published.
+    #[inline]
+    fn observed(&mut self, obs: Observation, now: u64) -> Result<u64, BridgeError> {
+        if self.state_lost {
+            self.state_lost = false;
+            self.events.emit(LoopEvent::PeerBack {
+                peer: "vehicle",
+                silent_ns: now.saturating_sub(self.last_obs_ns),
+            });
+            let went_back = self.last_obs.is_some_and(|l| obs.time_usec < l.time_usec);
+            if went_back {
+                // A restarted vehicle: a new session, so that the controller starts
+                // afresh on it as on a restarted plant.
+                self.session = new_session();
+                self.events
+                    .emit(LoopEvent::PeerRestarted { peer: "vehicle" });
+            }
+        }
+        self.last_obs = Some(obs);
+        self.last_obs_ns = now;
+        self.r.states += 1;
+        self.publish(&obs, 0)
+    }
+
+    /// Free: the controller's newest command to the vehicle at the control rate.
+    #[inline]
+    fn send_on_time(&mut self) -> Result<(), BridgeError> {
+        while let Some(c) = self.link.receive()? {
+            self.take_command(&c, monotonic_ns());
+        }
+        let now = monotonic_ns();
+        self.check_command_silence(now);
+        if now >= self.due.send {
+            // Keep the deadlines absolute; skip the ones missed rather than bursting.
+            let period = self.control_period_ns();
+            self.due.send += period * (1 + (now - self.due.send) / period);
+            let t = self.last_obs.map_or(0, |o| o.time_usec);
+            if !self.state_lost {
+                self.actuate(t)?;
+            } else if now >= self.due.lost_send {
+                // Motors off, repeated now and then: a vehicle restarted behind a
+                // `udp-listen` link learns from it where the bridge is.
+                self.actuate(t)?;
+                self.due.lost_send = now + LOST_RESEND_NS;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The bridge's turn, driven by the wire: what the vehicle sent read and published, the
+/// controller's answer sent on (lockstep: at once; free: at the control rate), and the
+/// bridge's own messages when they are due.
+impl<L: Link<StateMsg, RotorCommand>> Turns for Bridge<'_, L> {
+    type Error = BridgeError;
+
+    fn turn(&mut self, _: Turn) -> Result<Flow, BridgeError> {
+        let lockstep = self.opts.sync == SyncMode::Lockstep;
+        let now = monotonic_ns();
+        self.status(now);
+        if self.last_obs.is_none() && now >= self.due.start {
+            self.codec.start(&mut self.out);
+            if !self.out.is_empty() {
+                self.wire.send(&self.out)?;
+            }
+            self.due.start = now + 50_000_000;
+        }
+        if now >= self.due.heartbeat || self.armed() != self.due.told_armed {
+            self.due.told_armed = self.armed();
+            self.codec.heartbeat(self.due.told_armed, &mut self.out);
+            if !self.out.is_empty() {
+                self.wire.send(&self.out)?;
+            }
+            self.due.heartbeat = now + 1_000_000_000;
+        }
+        // Free: sleep on the wire until the next send; lockstep: until the next state.
+        let wait_ns = if lockstep {
+            1_000_000
+        } else {
+            self.due.send.saturating_sub(now)
+        };
+        let obs = match self.pending.take() {
+            Some(o) => Some(o),
+            None => self.read_wire(Duration::from_nanos(wait_ns))?,
+        };
+        let now = monotonic_ns();
+        if let Some(obs) = obs {
+            let seq = self.observed(obs, now)?;
+            if lockstep && let Flow::End(how) = self.answer_in_lockstep(&obs, seq)? {
+                return Ok(Flow::End(how));
+            }
+            if self.done(&obs) {
+                return Ok(Flow::End("duration"));
+            }
+        } else if self.last_obs.is_some()
+            && !self.state_lost
+            && now.saturating_sub(self.last_obs_ns) > self.opts.state_timeout.as_nanos() as u64
+        {
+            self.vehicle_lost(now)?;
+        }
+        if !lockstep {
+            self.send_on_time()?;
+        }
+        Ok(Flow::Go)
     }
 }

@@ -14,17 +14,15 @@
 
 use std::time::Duration;
 
-use hil_link::ipc::IpcError;
-use hil_link::link::{Link, LinkError};
+use hil_link::link::Link;
 use hil_link::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_link::waiting::{Schedule, Waited, wait_for_due};
-use hil_loop::alloc_count;
 use hil_loop::clock::monotonic_ns;
 use hil_loop::freshness::Freshness;
 use hil_loop::histogram::LatencyHistogram;
 use hil_loop::pacer::DEFAULT_SPIN_MARGIN_NS;
-use hil_loop::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
-use hil_loop::rt::{self, RtError};
+use hil_loop::pacer::{Pacer, PacerConfig, WaitStrategy};
+use hil_loop::rt::{self};
 use hil_loop::shutdown::Shutdown;
 use hil_loop::sync::SyncMode;
 use hil_loop::timing::Timing;
@@ -32,13 +30,15 @@ use hil_record::events::{EventSink, LoopEvent, Status};
 use hil_record::flight_channels::StepFigures;
 use hil_record::log_writer::RowSink;
 use hil_record::report::ProcessFigures;
-use hil_record::runlog::{RunLogError, RunRow};
+use hil_record::runlog::RunRow;
 use thiserror::Error;
 
-use hil_node::connect::{ConnectError, ControllerSide, OnLink, connect};
+use hil_node::connect::{ControllerSide, OnLink};
+use hil_node::drive::{Ended, Flow, Turn, Turns, drive};
+use hil_node::error::NodeError;
 use hil_node::figures::{LoopEnd, LoopMeter, LoopTimes};
 use hil_node::options::NodeOptions;
-use hil_node::peer::{PeerSequence, PeerWait, RefusedFrames, Seen, wait_for_peer};
+use hil_node::peer::{PeerBook, PeerWait, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
 
@@ -60,15 +60,7 @@ pub struct ControllerNodeOptions {
 #[derive(Debug, Error)]
 pub enum ControllerNodeError {
     #[error(transparent)]
-    Ipc(#[from] IpcError),
-    #[error(transparent)]
-    Link(#[from] LinkError),
-    #[error(transparent)]
-    Rt(#[from] RtError),
-    #[error(transparent)]
-    Pacer(#[from] PacerError),
-    #[error(transparent)]
-    Log(#[from] RunLogError),
+    Node(NodeError),
     #[error(
         "no plant after {waited:.1} s: nothing publishes on `{topic}` (start `hil plant --run-id \
          {run_id}` with the same --iox2-prefix)"
@@ -85,24 +77,7 @@ pub enum ControllerNodeError {
     PlantLost { silent_s: f64, last_step: u64 },
 }
 
-impl From<ConnectError> for ControllerNodeError {
-    fn from(e: ConnectError) -> Self {
-        match e {
-            ConnectError::Ipc(e) => Self::Ipc(e),
-            ConnectError::Link(e) => Self::Link(e),
-        }
-    }
-}
-
-impl hil_link::ipc::ContractBreach for ControllerNodeError {
-    fn breaks_contract(&self) -> bool {
-        match self {
-            ControllerNodeError::Ipc(e) => e.breaks_contract(),
-            ControllerNodeError::Link(e) => e.breaks_contract(),
-            _ => false,
-        }
-    }
-}
+hil_node::node_error!(ControllerNodeError);
 
 /// What the controller reports at the end.
 #[derive(Debug, Clone)]
@@ -114,49 +89,22 @@ pub struct ControllerReport {
     pub log_rows: Option<u64>,
 }
 
-#[derive(Debug, Default)]
-struct Counters {
-    rejected: u64,
-    /// The link's refused frames, told as events.
-    refused: RefusedFrames,
-    stale: u64,
-    /// The plant's States by session and sequence number.
-    peer: PeerSequence,
-}
-
-impl Counters {
-    /// Refuses bad States; follows the plant's session and counts sequence gaps.
-    #[inline]
-    fn admit(&mut self, s: &StateMsg, events: &mut EventSink) -> bool {
-        if s.flags & flags::INVALID != 0 {
-            // A bridge saying its vehicle went silent: not a state to control on.
-            self.stale += 1;
-            events.emit(LoopEvent::Stale {
-                what: "State (marked invalid)",
-                total: self.stale,
-            });
-            return false;
-        }
-        if let Err(why) = s.check() {
-            self.rejected += 1;
-            events.emit(LoopEvent::Rejected {
-                what: "State",
-                why,
-                total: self.rejected,
-            });
-            return false;
-        }
-        if self.peer.see(s.session, s.seq, "plant", events) == Seen::Replayed {
-            // A replay (history on reconnect) or a rogue publisher: not news.
-            self.stale += 1;
-            events.emit(LoopEvent::Stale {
-                what: "State",
-                total: self.stale,
-            });
-            return false;
-        }
-        true
+/// Refuses bad States; follows the plant's session and counts sequence gaps. Apart from the
+/// loop, so that a port's wait may admit what it takes.
+#[inline]
+fn admit(p: &mut PeerBook, s: &StateMsg, events: &mut EventSink) -> bool {
+    if s.flags & flags::INVALID != 0 {
+        // A bridge saying its vehicle went silent: not a state to control on.
+        return p.refuse_stale("State (marked invalid)", events);
     }
+    if let Err(why) = s.check() {
+        return p.refuse_broken("State", why, events);
+    }
+    if p.see(s.session, s.seq, "plant", events) == Seen::Replayed {
+        // A replay (history on reconnect) or a rogue publisher: not news.
+        return p.refuse_stale("State", events);
+    }
+    true
 }
 
 struct Loop<'a, C: Controller, L: Link<RotorCommand, StateMsg>> {
@@ -166,7 +114,8 @@ struct Loop<'a, C: Controller, L: Link<RotorCommand, StateMsg>> {
     link: L,
     events: EventSink,
     rows: Option<RowSink>,
-    c: Counters,
+    /// The plant's States: their sequence, those refused.
+    peer: PeerBook,
     session: u64,
     seq: u64,
     compute: LatencyHistogram,
@@ -183,6 +132,12 @@ struct Loop<'a, C: Controller, L: Link<RotorCommand, StateMsg>> {
     lost: bool,
     lost_count: u64,
     status: StatusTimer,
+    /// Lockstep and triggered: when the next asking State is due (on the plant's grid), and in
+    /// how many plant ticks from the last State.
+    schedule: Schedule,
+    next_request: Option<u64>,
+    /// Free: the State answered last (session, sequence number).
+    answered: Option<(u64, u64)>,
 }
 
 /// Runs the controller process until the plant ends the run, a signal arrives or the plant is
@@ -192,12 +147,8 @@ pub fn run<C: Controller>(
     opts: &ControllerNodeOptions,
     shutdown: &Shutdown,
 ) -> Result<ControllerReport, ControllerNodeError> {
-    connect::<ControllerSide, _>(
+    opts.node.connect::<ControllerSide, _>(
         "controller",
-        &opts.node.transport,
-        &opts.node.topics,
-        &opts.node.ipc,
-        opts.node.sync == SyncMode::Lockstep,
         OnControllerLink {
             ctl,
             opts,
@@ -241,7 +192,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         link,
         events,
         rows,
-        c: Counters::default(),
+        peer: PeerBook::default(),
         session: new_session(),
         seq: 0,
         compute: LatencyHistogram::new(),
@@ -254,6 +205,9 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         lost: false,
         lost_count: 0,
         status: StatusTimer::default(),
+        schedule: Schedule::new(opts.timing.period_ns()),
+        next_request: None,
+        answered: None,
     };
     let waited = lp.wait_for_plant()?;
     if waited {
@@ -265,42 +219,36 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         opts.timing.control_period_ns(),
         opts.node.wait,
     ))?;
+    let paced = opts.node.sync == SyncMode::Free;
     let meter = LoopMeter::start();
-    let outcome = if waited {
+    let ended = if waited {
         lp.waiting_since_ns = monotonic_ns();
-        match opts.node.sync {
-            SyncMode::Free => lp.free(&mut pacer),
-            SyncMode::Lockstep | SyncMode::Triggered => lp.on_states(),
-        }
+        drive(&mut lp, paced.then_some(&mut pacer), shutdown)?
     } else {
-        Ok(("signal", None))
+        Ended::before_loop("signal")
     };
-    let (ended, allocations) = outcome?;
-    let recorded = recorder.finish(&lp.events, lp.rows.take(), ended)?;
+    let recorded = recorder.finish(&lp.events, lp.rows.take(), ended.how)?;
     let log_rows = recorded.log_rows;
     let mut process = LoopEnd {
-        sync: opts.node.sync,
-        wait: opts.node.wait,
+        node: &opts.node,
+        ended,
         steps: lp.seq,
         pacer: pacer.stats(),
-        paced: opts.node.sync == SyncMode::Free,
+        paced,
         times: &lp.times,
         peer: &lp.states,
         lost_timeout: opts.state_timeout,
-        rejected: lp.c.rejected + lp.link.refused(),
-        dropped: lp.c.peer.dropped(),
+        rejected: lp.peer.rejected(&lp.link),
+        dropped: lp.peer.dropped(),
         meter,
-        allocations,
         rt: &grant.items,
-        ended,
         transport: lp.link.transport(),
         recorded,
         histograms: &[("compute_ns", &lp.compute)],
-        export: opts.node.export_histograms,
     }
     .figures();
     process.compute_ns = Some(lp.compute.summary());
-    process.stale_states = Some(lp.c.stale);
+    process.stale_states = Some(lp.peer.stale());
     process.late_states = Some(lp.states.late());
     process.peer_lost = Some(lp.lost_count);
     let last_sim_time = lp.last_sim_time;
@@ -311,6 +259,20 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         last_sim_time,
         log_rows,
     })
+}
+
+/// The controller's turn: the next State answered, as the plant asks (lockstep, triggered) or
+/// on the controller's own clock (free).
+impl<C: Controller, L: Link<RotorCommand, StateMsg>> Turns for Loop<'_, C, L> {
+    type Error = ControllerNodeError;
+
+    #[inline]
+    fn turn(&mut self, turn: Turn) -> Result<Flow, ControllerNodeError> {
+        match self.opts.node.sync {
+            SyncMode::Free => self.free(turn),
+            SyncMode::Lockstep | SyncMode::Triggered => self.on_state(),
+        }
+    }
 }
 
 impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
@@ -445,17 +407,15 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             return;
         }
         // Frames the link refused since the last look (garbage on the key expression): one event.
-        self.c
-            .refused
-            .tell(&self.link, self.c.rejected, &mut self.events);
+        self.peer.tell_frames(&self.link, &mut self.events);
         self.events.emit(LoopEvent::Status(Status {
             sim_time: self.last_sim_time,
             steps: self.seq,
             overruns,
             late: self.states.late(),
             longest_gap_ns: self.states.longest_gap(now),
-            stale: self.c.stale,
-            rejected: self.c.rejected + self.link.refused(),
+            stale: self.peer.stale(),
+            rejected: self.peer.rejected(&self.link),
             failsafe: self.lost,
             failsafe_entries: self.lost_count,
             commands_applied: 0,
@@ -467,169 +427,146 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
     /// A State that is not answered because it is older than `state_timeout`.
     #[inline]
     fn too_old(&mut self) {
-        self.c.stale += 1;
-        self.events.emit(LoopEvent::Stale {
-            what: "State (too old)",
-            total: self.c.stale,
-        });
+        self.peer.refuse_stale("State (too old)", &mut self.events);
     }
 
-    fn done(&self, s: &StateMsg) -> bool {
-        s.flags & flags::END_OF_RUN != 0
-            || s.sim_time >= self.opts.timing.duration_s - 0.5 * self.opts.timing.dt()
+    /// Whether `s` ends the run, and how.
+    fn done(&self, s: &StateMsg) -> Option<&'static str> {
+        if s.flags & flags::END_OF_RUN != 0 {
+            Some("end-of-run")
+        } else if s.sim_time >= self.opts.timing.duration_s - 0.5 * self.opts.timing.dt() {
+            Some("completed")
+        } else {
+            None
+        }
     }
 
-    /// Lockstep and triggered: answer requested States as they come.
-    fn on_states(&mut self) -> Result<(&'static str, Option<u64>), ControllerNodeError> {
+    /// Lockstep and triggered: the next requested State answered as it comes.
+    #[inline]
+    fn on_state(&mut self) -> Result<Flow, ControllerNodeError> {
         let lockstep = self.opts.node.sync == SyncMode::Lockstep;
         // Lockstep answers every request in order; triggered only the newest one it has.
-        let window = if lockstep {
-            0
+        let (window, timeout) = if lockstep {
+            (0, self.opts.node.peer_timeout)
         } else {
-            self.opts.state_timeout.as_nanos() as u64
-        };
-        let timeout = if lockstep {
-            self.opts.node.peer_timeout
-        } else {
-            self.opts.state_timeout
+            (
+                self.opts.state_timeout.as_nanos() as u64,
+                self.opts.state_timeout,
+            )
         };
         // Triggered: the plant asks on its own grid (State k at its tick k·T, every `ratio`-th
         // step), so a hybrid wait sleeps until just before the next asking State and polls from
         // there. Lockstep's next State comes right after the answer: polling covers it.
-        let ratio = self.opts.timing.ratio.max(1);
-        let mut schedule = Schedule::new(self.opts.timing.period_ns());
-        // Plant ticks from the last State to the next asking one.
-        let mut next_request: Option<u64> = None;
-        alloc_count::arm();
-        loop {
-            let (link, c, events) = (&self.link, &mut self.c, &mut self.events);
-            let due = next_request.and_then(|ticks| schedule.due_ns(ticks));
-            let got = wait_for_due(
-                link,
-                self.opts.node.wait,
-                due,
-                DEFAULT_SPIN_MARGIN_NS,
-                timeout.as_nanos() as u64,
-                self.shutdown,
-                |s| c.admit(s, events),
-            )?;
-            let mut s = match got {
-                Waited::Got(s) => s,
-                Waited::TimedOut => {
-                    let now = monotonic_ns();
-                    self.check_silence(now)?;
-                    self.status(now, 0);
-                    continue;
-                }
-                Waited::Interrupted => return Ok(("signal", Some(alloc_count::disarm()))),
-            };
-            if !lockstep {
-                // Triggered: skip to the newest State already there (newest-sample semantics).
-                // A requested State skipped unanswered missed its tick: late, or stale if it
-                // was already too old to answer.
-                while let Some(next) = self.link.receive()? {
-                    if self.c.admit(&next, &mut self.events) {
-                        let skipped = std::mem::replace(&mut s, next);
-                        if monotonic_ns().saturating_sub(skipped.publish_ns) > window {
-                            self.too_old();
-                        } else if skipped.flags & flags::REQUEST != 0 {
-                            self.states.late_tick();
-                        }
+        let (link, peer, events) = (&self.link, &mut self.peer, &mut self.events);
+        let due = self
+            .next_request
+            .and_then(|ticks| self.schedule.due_ns(ticks));
+        let got = wait_for_due(
+            link,
+            self.opts.node.wait,
+            due,
+            DEFAULT_SPIN_MARGIN_NS,
+            timeout.as_nanos() as u64,
+            self.shutdown,
+            |s| admit(peer, s, events),
+        )?;
+        let mut s = match got {
+            Waited::Got(s) => s,
+            Waited::TimedOut => {
+                let now = monotonic_ns();
+                self.check_silence(now)?;
+                self.status(now, 0);
+                return Ok(Flow::Go);
+            }
+            Waited::Interrupted => return Ok(Flow::End("signal")),
+        };
+        if !lockstep {
+            // Triggered: skip to the newest State already there (newest-sample semantics).
+            // A requested State skipped unanswered missed its tick: late, or stale if it
+            // was already too old to answer.
+            while let Some(next) = self.link.receive()? {
+                if admit(&mut self.peer, &next, &mut self.events) {
+                    let skipped = std::mem::replace(&mut s, next);
+                    if monotonic_ns().saturating_sub(skipped.publish_ns) > window {
+                        self.too_old();
+                    } else if skipped.flags & flags::REQUEST != 0 {
+                        self.states.late_tick();
                     }
                 }
             }
-            let read_ns = monotonic_ns();
-            self.heard_from_plant(&s, read_ns);
-            if !lockstep {
-                schedule.observe(
-                    s.session,
-                    s.publish_ns,
-                    read_ns,
-                    due.map(|d| (d, DEFAULT_SPIN_MARGIN_NS)),
-                );
-                next_request = Some(ratio - s.step % ratio);
-            }
-            let fresh = window == 0 || read_ns.saturating_sub(s.publish_ns) <= window;
-            if s.flags & flags::REQUEST != 0 && fresh {
-                // Answer first: the bookkeeping is off the plant's critical path.
-                self.answer(&s, read_ns)?;
-                self.times
-                    .wake_late
-                    .record(read_ns.saturating_sub(s.publish_ns));
-                if let Some(prev) = self.last_answer_ns {
-                    self.times.period.record(read_ns - prev);
-                }
-                self.last_answer_ns = Some(read_ns);
-                self.times.step.record(monotonic_ns() - read_ns);
-            } else if !fresh {
-                self.too_old();
-            }
-            if self.done(&s) {
-                let ended = if s.flags & flags::END_OF_RUN != 0 {
-                    "end-of-run"
-                } else {
-                    "completed"
-                };
-                return Ok((ended, Some(alloc_count::disarm())));
-            }
-            self.status(read_ns, 0);
         }
+        let read_ns = monotonic_ns();
+        self.heard_from_plant(&s, read_ns);
+        if !lockstep {
+            self.schedule.observe(
+                s.session,
+                s.publish_ns,
+                read_ns,
+                due.map(|d| (d, DEFAULT_SPIN_MARGIN_NS)),
+            );
+            let ratio = self.opts.timing.ratio.max(1);
+            self.next_request = Some(ratio - s.step % ratio);
+        }
+        let fresh = window == 0 || read_ns.saturating_sub(s.publish_ns) <= window;
+        if s.flags & flags::REQUEST != 0 && fresh {
+            // Answer first: the bookkeeping is off the plant's critical path.
+            self.answer(&s, read_ns)?;
+            self.times
+                .wake_late
+                .record(read_ns.saturating_sub(s.publish_ns));
+            if let Some(prev) = self.last_answer_ns {
+                self.times.period.record(read_ns - prev);
+            }
+            self.last_answer_ns = Some(read_ns);
+            self.times.step.record(monotonic_ns() - read_ns);
+        } else if !fresh {
+            self.too_old();
+        }
+        if let Some(how) = self.done(&s) {
+            return Ok(Flow::End(how));
+        }
+        self.status(read_ns, 0);
+        Ok(Flow::Go)
     }
 
-    /// Free: a real-time loop at the control rate on the newest State.
-    fn free(
-        &mut self,
-        pacer: &mut Pacer,
-    ) -> Result<(&'static str, Option<u64>), ControllerNodeError> {
+    /// Free: a tick of the controller's own real-time loop, on the newest State.
+    #[inline]
+    fn free(&mut self, turn: Turn) -> Result<Flow, ControllerNodeError> {
         let stale_ns = self.opts.state_timeout.as_nanos() as u64;
-        let mut answered: Option<(u64, u64)> = None;
-        pacer.start();
-        alloc_count::arm();
-        loop {
-            let now = pacer.wait().woke_ns;
-            let mut newest: Option<StateMsg> = None;
-            while let Some(s) = self.link.receive()? {
-                if self.c.admit(&s, &mut self.events) {
-                    // A superseded State is not answered; older than the timeout it is stale
-                    // like the newest would be (the States found on waking from a stall).
-                    if let Some(old) = newest.replace(s)
-                        && monotonic_ns().saturating_sub(old.publish_ns) > stale_ns
-                    {
-                        self.too_old();
-                    }
-                }
-            }
-            if let Some(s) = newest {
-                let read_ns = monotonic_ns();
-                self.heard_from_plant(&s, read_ns);
-                if read_ns.saturating_sub(s.publish_ns) > stale_ns {
+        let now = turn.woke_ns;
+        let mut newest: Option<StateMsg> = None;
+        while let Some(s) = self.link.receive()? {
+            if admit(&mut self.peer, &s, &mut self.events) {
+                // A superseded State is not answered; older than the timeout it is stale
+                // like the newest would be (the States found on waking from a stall).
+                if let Some(old) = newest.replace(s)
+                    && monotonic_ns().saturating_sub(old.publish_ns) > stale_ns
+                {
                     self.too_old();
-                } else if answered != Some((s.session, s.seq)) {
-                    self.answer(&s, read_ns)?;
-                    answered = Some((s.session, s.seq));
                 }
-                if self.done(&s) {
-                    let ended = if s.flags & flags::END_OF_RUN != 0 {
-                        "end-of-run"
-                    } else {
-                        "completed"
-                    };
-                    pacer.finish_step();
-                    return Ok((ended, Some(alloc_count::disarm())));
-                }
-            } else {
-                // No new State this tick: the plant holds the last command.
-                if self.states.started() {
-                    self.states.late_tick();
-                }
-                self.check_silence(now)?;
-            }
-            self.status(now, pacer.stats().overruns);
-            pacer.finish_step();
-            if self.shutdown.requested() {
-                return Ok(("signal", Some(alloc_count::disarm())));
             }
         }
+        if let Some(s) = newest {
+            let read_ns = monotonic_ns();
+            self.heard_from_plant(&s, read_ns);
+            if read_ns.saturating_sub(s.publish_ns) > stale_ns {
+                self.too_old();
+            } else if self.answered != Some((s.session, s.seq)) {
+                self.answer(&s, read_ns)?;
+                self.answered = Some((s.session, s.seq));
+            }
+            if let Some(how) = self.done(&s) {
+                return Ok(Flow::End(how));
+            }
+        } else {
+            // No new State this tick: the plant holds the last command.
+            if self.states.started() {
+                self.states.late_tick();
+            }
+            self.check_silence(now)?;
+        }
+        self.status(now, turn.overruns.unwrap_or(0));
+        Ok(Flow::Go)
     }
 }
 

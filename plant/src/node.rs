@@ -14,16 +14,14 @@
 use std::str::FromStr;
 use std::time::Duration;
 
-use hil_link::ipc::IpcError;
-use hil_link::link::{Link, LinkError};
+use hil_link::link::Link;
 use hil_link::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_link::waiting::{Waited, wait_for};
-use hil_loop::alloc_count;
 use hil_loop::clock::monotonic_ns;
 use hil_loop::freshness::Freshness;
 use hil_loop::histogram::LatencyHistogram;
-use hil_loop::pacer::{Pacer, PacerConfig, PacerError, WaitStrategy};
-use hil_loop::rt::{self, RtError};
+use hil_loop::pacer::{Pacer, PacerConfig, WaitStrategy};
+use hil_loop::rt::{self};
 use hil_loop::shutdown::Shutdown;
 use hil_loop::sync::SyncMode;
 use hil_record::events::{EventSink, LoopEvent, Status};
@@ -32,14 +30,15 @@ use hil_record::flight_stats::FlightStats;
 pub use hil_record::log_writer::LogOptions;
 use hil_record::log_writer::RowSink;
 use hil_record::report::{FlightSummary, ProcessFigures};
-use hil_record::runlog::RunLogError;
 use hil_reference::RefSample;
 use thiserror::Error;
 
-use hil_node::connect::{BodySide, ConnectError, OnLink, connect};
+use hil_node::connect::{BodySide, OnLink};
+use hil_node::drive::{Ended, Flow, Turn, Turns, drive};
+use hil_node::error::NodeError;
 use hil_node::figures::{LoopEnd, LoopMeter, LoopTimes};
 use hil_node::options::NodeOptions;
-use hil_node::peer::{PeerSequence, PeerWait, RefusedFrames, Seen, wait_for_peer};
+use hil_node::peer::{PeerBook, PeerWait, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
 
@@ -89,17 +88,9 @@ pub struct PlantNodeOptions {
 #[derive(Debug, Error)]
 pub enum PlantNodeError {
     #[error(transparent)]
-    Ipc(#[from] IpcError),
-    #[error(transparent)]
-    Link(#[from] LinkError),
+    Node(NodeError),
     #[error(transparent)]
     Plant(#[from] PlantError),
-    #[error(transparent)]
-    Log(#[from] RunLogError),
-    #[error(transparent)]
-    Rt(#[from] RtError),
-    #[error(transparent)]
-    Pacer(#[from] PacerError),
     #[error(
         "no controller after {waited:.1} s: nothing publishes on `{topic}` (start `hil controller \
          --run-id {run_id}` with the same --iox2-prefix)"
@@ -126,24 +117,7 @@ pub enum PlantNodeError {
     },
 }
 
-impl From<ConnectError> for PlantNodeError {
-    fn from(e: ConnectError) -> Self {
-        match e {
-            ConnectError::Ipc(e) => Self::Ipc(e),
-            ConnectError::Link(e) => Self::Link(e),
-        }
-    }
-}
-
-impl hil_link::ipc::ContractBreach for PlantNodeError {
-    fn breaks_contract(&self) -> bool {
-        match self {
-            PlantNodeError::Ipc(e) => e.breaks_contract(),
-            PlantNodeError::Link(e) => e.breaks_contract(),
-            _ => false,
-        }
-    }
-}
+hil_node::node_error!(PlantNodeError);
 
 /// What the plant reports at the end of its run.
 #[derive(Debug, Clone)]
@@ -160,17 +134,13 @@ const ARMING_REPUBLISH: Duration = Duration::from_millis(10);
 /// Counters of the loop, apart from the ports so that a closure may count while a port waits.
 #[derive(Debug, Default)]
 struct Counters {
-    rejected: u64,
-    /// The link's refused frames, told as events.
-    refused: RefusedFrames,
-    stale: u64,
+    /// The controller's commands: their sequence, those refused.
+    peer: PeerBook,
     failsafe_entries: u64,
     failsafe_exits: u64,
     longest_failsafe_ns: u64,
     /// Fresh commands applied to the body.
     applied: u64,
-    /// The controller's commands by session and sequence number.
-    peer: PeerSequence,
 }
 
 impl Counters {
@@ -187,38 +157,18 @@ impl Counters {
         awaited: std::ops::Range<u64>,
         events: &mut EventSink,
     ) -> bool {
+        let p = &mut self.peer;
         if let Err(why) = c.check() {
-            self.rejected += 1;
-            events.emit(LoopEvent::Rejected {
-                what: "RotorCommand",
-                why,
-                total: self.rejected,
-            });
-            return false;
+            return p.refuse_broken("RotorCommand", why, events);
         }
         if c.state_session != session {
-            self.stale += 1;
-            events.emit(LoopEvent::Stale {
-                what: "RotorCommand (another plant's)",
-                total: self.stale,
-            });
-            return false;
+            return p.refuse_stale("RotorCommand (another plant's)", events);
         }
         if !awaited.contains(&c.state_seq) {
-            self.stale += 1;
-            events.emit(LoopEvent::Stale {
-                what: "RotorCommand (answering no State awaited)",
-                total: self.stale,
-            });
-            return false;
+            return p.refuse_stale("RotorCommand (answering no State awaited)", events);
         }
-        if self.peer.see(c.session, c.seq, "controller", events) == Seen::Replayed {
-            self.stale += 1;
-            events.emit(LoopEvent::Stale {
-                what: "RotorCommand (replayed sequence number)",
-                total: self.stale,
-            });
-            return false;
+        if p.see(c.session, c.seq, "controller", events) == Seen::Replayed {
+            return p.refuse_stale("RotorCommand (replayed sequence number)", events);
         }
         true
     }
@@ -235,16 +185,23 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
     c: Counters,
     session: u64,
     seq: u64,
+    /// `--cmd-timeout` (ns).
+    timeout_ns: u64,
     latency: LatencyHistogram,
     /// The `compute_ns` each applied command says it took: the controller's compute, whatever
     /// its language, seen from the plant.
     controller_compute: LatencyHistogram,
     /// Used when no pacer runs (lockstep flat out).
     times: LoopTimes,
+    /// Lockstep: when the last turn started.
+    last_start: Option<u64>,
     /// Fresh commands: late ticks, gaps.
     commands: Freshness,
-    /// Whether the plant is in failsafe now.
-    failsafe: bool,
+    /// Free, triggered: the State the last command applied answered, since when the plant is
+    /// in failsafe, and whether a fresh command came since the last control tick.
+    last_applied_state: u64,
+    failsafe_since: Option<u64>,
+    fresh_since_tick: bool,
     status: StatusTimer,
     /// For the recording: how late this tick woke, the pacer's overruns so far, and the latency
     /// and the controller's compute of the command applied last.
@@ -255,14 +212,8 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
 
 /// Runs the plant process until the flight ends, a signal arrives or the peer fails.
 pub fn run(opts: &PlantNodeOptions, shutdown: &Shutdown) -> Result<PlantReport, PlantNodeError> {
-    connect::<BodySide, _>(
-        "plant",
-        &opts.node.transport,
-        &opts.node.topics,
-        &opts.node.ipc,
-        opts.node.sync == SyncMode::Lockstep,
-        OnPlantLink { opts, shutdown },
-    )?
+    opts.node
+        .connect::<BodySide, _>("plant", OnPlantLink { opts, shutdown })?
 }
 
 /// The plant's loop, handed whichever link the transport gave.
@@ -285,13 +236,14 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     shutdown: &Shutdown,
 ) -> Result<PlantReport, PlantNodeError> {
     let plant = body::at_start(&opts.body)?;
+    let lockstep = opts.node.sync == SyncMode::Lockstep;
     // Flat out, the loop has no deadline to keep and may wait for the writer.
-    let flat_out = opts.node.sync == SyncMode::Lockstep && !opts.realtime;
+    let paced = !lockstep || opts.realtime;
     let (recorder, mut events, rows) = Recorder::start(
         "plant",
         opts.node.log.as_ref(),
         opts.node.recording.as_ref(),
-        flat_out,
+        !paced,
     )?;
 
     let waited = match wait_for_peer(
@@ -331,11 +283,15 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         c: Counters::default(),
         session: new_session(),
         seq: 0,
+        timeout_ns: opts.cmd_timeout.as_nanos() as u64,
         latency: LatencyHistogram::new(),
         controller_compute: LatencyHistogram::new(),
         times: LoopTimes::default(),
+        last_start: None,
         commands: Freshness::new(),
-        failsafe: false,
+        last_applied_state: 0,
+        failsafe_since: None,
+        fresh_since_tick: true,
         status: StatusTimer::default(),
         tick_late_ns: None,
         overruns: None,
@@ -347,45 +303,54 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     ))?;
     let started = monotonic_ns();
     let meter = LoopMeter::start();
-    let (ended, allocations) = if !waited {
-        ("signal", None)
-    } else {
-        match opts.node.sync {
-            SyncMode::Lockstep => lp.lockstep(opts.realtime.then_some(&mut pacer))?,
-            SyncMode::Free | SyncMode::Triggered => lp.free(&mut pacer)?,
+    let ended = if waited && (lockstep || lp.arm()?) {
+        tracing::info!(
+            "plant: flying ({}{}, {} Hz, {} s)",
+            opts.node.sync,
+            match (lockstep, paced) {
+                (true, true) => ", real time",
+                (true, false) => ", flat out",
+                _ => "",
+            },
+            opts.body.timing.plant_rate_hz,
+            opts.body.timing.duration_s
+        );
+        let ended = drive(&mut lp, paced.then_some(&mut pacer), shutdown)?;
+        if let Some(since) = lp.failsafe_since {
+            lp.c.longest_failsafe_ns = lp.c.longest_failsafe_ns.max(monotonic_ns() - since);
         }
+        ended
+    } else {
+        Ended::before_loop("signal")
     };
     let wall = (monotonic_ns() - started) as f64 / 1e9;
 
-    let recorded = recorder.finish(&lp.events, lp.rows.take(), ended)?;
+    let recorded = recorder.finish(&lp.events, lp.rows.take(), ended.how)?;
     let log_rows = recorded.log_rows;
     let mut process = LoopEnd {
-        sync: opts.node.sync,
-        wait: opts.node.wait,
+        node: &opts.node,
+        ended,
         steps: lp.plant.steps(),
         pacer: pacer.stats(),
-        paced: opts.node.sync != SyncMode::Lockstep || opts.realtime,
+        paced,
         times: &lp.times,
         peer: &lp.commands,
         lost_timeout: opts.cmd_timeout,
-        rejected: lp.c.rejected + lp.link.refused(),
+        rejected: lp.c.peer.rejected(&lp.link),
         dropped: lp.c.peer.dropped(),
         meter,
-        allocations,
         rt: &grant.items,
-        ended,
         transport: lp.link.transport(),
         recorded,
         histograms: &[
             ("latency_ns", &lp.latency),
             ("controller_compute_ns", &lp.controller_compute),
         ],
-        export: opts.node.export_histograms,
     }
     .figures();
     process.latency_ns = Some(lp.latency.summary());
     process.controller_compute_ns = Some(lp.controller_compute.summary());
-    process.stale_commands = Some(lp.c.stale);
+    process.stale_commands = Some(lp.c.peer.stale());
     process.late_commands = Some(lp.commands.late());
     process.failsafe_entries = Some(lp.c.failsafe_entries);
     process.failsafe_exits = Some(lp.c.failsafe_exits);
@@ -398,6 +363,31 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         process,
         log_rows,
     })
+}
+
+/// The plant's turn: one step of the body, in lockstep with the controller or on the plant's
+/// own clock.
+impl<L: Link<StateMsg, RotorCommand>> Turns for Loop<'_, L> {
+    type Error = PlantNodeError;
+
+    #[inline]
+    fn turn(&mut self, turn: Turn) -> Result<Flow, PlantNodeError> {
+        self.tick_late_ns = turn.late_ns;
+        self.overruns = turn.overruns;
+        match self.opts.node.sync {
+            SyncMode::Lockstep => self.lockstep(turn),
+            SyncMode::Free | SyncMode::Triggered => self.free(turn),
+        }
+    }
+
+    fn stopped(&mut self) -> Result<(), PlantNodeError> {
+        if self.opts.node.sync != SyncMode::Lockstep {
+            // The state the last step reached is logged too: the log ends where the body is.
+            self.record();
+        }
+        self.publish(self.failsafe_flag() | flags::END_OF_RUN)?;
+        Ok(())
+    }
 }
 
 impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
@@ -445,6 +435,16 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         f
     }
 
+    /// `FAILSAFE` while the plant is in failsafe.
+    #[inline]
+    fn failsafe_flag(&self) -> u32 {
+        if self.failsafe_since.is_some() {
+            flags::FAILSAFE
+        } else {
+            0
+        }
+    }
+
     #[inline]
     fn apply(&mut self, c: &RotorCommand) {
         // Checked by `admit`: finite and in range, so the plant takes it.
@@ -459,23 +459,28 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         }
     }
 
+    /// A command taken at `now`: its latency and the controller's compute go in the histograms.
+    #[inline]
+    fn took(&mut self, c: &RotorCommand, now: u64) {
+        self.latency.record(now.saturating_sub(c.state_publish_ns));
+        self.controller_compute.record(c.compute_ns);
+    }
+
     /// Every 100 ms ([`StatusTimer`]): the loop's figures so far, for whoever watches the events.
     #[inline]
-    fn status(&mut self, now: u64, overruns: u64) {
+    fn status(&mut self, now: u64) {
         if !self.status.due(now) {
             return;
         }
         // Frames the link refused since the last look (garbage on the key expression): one event.
-        self.c
-            .refused
-            .tell(&self.link, self.c.rejected, &mut self.events);
+        self.c.peer.tell_frames(&self.link, &mut self.events);
         self.events.emit(LoopEvent::Status(Status {
-            overruns,
+            overruns: self.overruns.unwrap_or(0),
             late: self.commands.late(),
             longest_gap_ns: self.commands.longest_gap(now),
-            stale: self.c.stale,
-            rejected: self.c.rejected + self.link.refused(),
-            failsafe: self.failsafe,
+            stale: self.c.peer.stale(),
+            rejected: self.c.peer.rejected(&self.link),
+            failsafe: self.failsafe_since.is_some(),
             failsafe_entries: self.c.failsafe_entries,
             commands_applied: self.c.applied,
             ..body::status(&self.plant, &self.stats)
@@ -492,7 +497,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     /// [`Loop::record`] with the reference at the current time already sampled.
     #[inline]
     fn record_with(&mut self, r: &RefSample) -> bool {
-        let flags = self.state_flags(if self.failsafe { flags::FAILSAFE } else { 0 });
+        let flags = self.state_flags(self.failsafe_flag());
         if let Some(rows) = &mut self.rows {
             let applied = self.applied_figures.take();
             rows.note(
@@ -510,139 +515,66 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         body::record_step(&self.plant, r, &mut self.stats, self.rows.as_mut())
     }
 
-    /// The lockstep loop. Returns how it ended and the loop's allocations.
-    fn lockstep(
-        &mut self,
-        mut pacer: Option<&mut Pacer>,
-    ) -> Result<(&'static str, Option<u64>), PlantNodeError> {
-        let timeout_ns = self.opts.cmd_timeout.as_nanos() as u64;
-        let mut ended = "completed";
-        let mut last_start: Option<u64> = None;
-        tracing::info!(
-            "plant: flying (lockstep, {}, {} s)",
-            if pacer.is_some() {
-                "real time"
-            } else {
-                "flat out"
-            },
-            self.opts.body.timing.duration_s
-        );
-        if let Some(p) = pacer.as_deref_mut() {
-            p.start();
+    /// The lockstep turn: State k out, the command answering it in (control ticks only), one
+    /// step.
+    #[inline]
+    fn lockstep(&mut self, turn: Turn) -> Result<Flow, PlantNodeError> {
+        let iter_start = turn.woke_ns;
+        let k = self.plant.steps();
+        let seq = self.publish(0)?;
+        // Bookkeeping while the controller computes, off the round trip's critical path.
+        if let Some(prev) = self.last_start {
+            self.times.period.record(iter_start - prev);
         }
-        alloc_count::arm();
-        loop {
-            if let Some(p) = pacer.as_deref_mut() {
-                let tick = p.wait();
-                self.tick_late_ns = Some(tick.woke_ns.saturating_sub(tick.deadline_ns));
-                self.overruns = Some(p.stats().overruns);
-            }
-            let iter_start = monotonic_ns();
-            let k = self.plant.steps();
-            let seq = self.publish(0)?;
-            // Bookkeeping while the controller computes, off the round trip's critical path.
-            if let Some(prev) = last_start {
-                self.times.period.record(iter_start - prev);
-            }
-            last_start = Some(iter_start);
-            let r = self.opts.body.reference.sample(self.plant.time());
-            if k.is_multiple_of(self.opts.body.timing.ratio) {
-                let (session, link, c, events) =
-                    (self.session, &self.link, &mut self.c, &mut self.events);
-                let got = wait_for(link, self.opts.node.wait, timeout_ns, self.shutdown, |m| {
-                    c.admit(m, session, seq..seq + 1, events) && m.state_seq == seq
-                })?;
-                match got {
-                    Waited::Got(cmd) => {
-                        let now = monotonic_ns();
-                        self.latency
-                            .record(now.saturating_sub(cmd.state_publish_ns));
-                        self.controller_compute.record(cmd.compute_ns);
-                        self.commands.fresh(now);
-                        self.apply(&cmd);
-                    }
-                    Waited::TimedOut => {
-                        alloc_count::disarm();
-                        return Err(PlantNodeError::LockstepTimeout {
-                            seq,
-                            step: k,
-                            sim_time: self.plant.time(),
-                            waited_ms: timeout_ns / 1_000_000,
-                        });
-                    }
-                    Waited::Interrupted => {
-                        self.publish(flags::END_OF_RUN)?;
-                        ended = "signal";
-                        break;
-                    }
+        self.last_start = Some(iter_start);
+        let r = self.opts.body.reference.sample(self.plant.time());
+        if k.is_multiple_of(self.opts.body.timing.ratio) {
+            let (session, link, c, events) =
+                (self.session, &self.link, &mut self.c, &mut self.events);
+            let got = wait_for(
+                link,
+                self.opts.node.wait,
+                self.timeout_ns,
+                self.shutdown,
+                |m| c.admit(m, session, seq..seq + 1, events) && m.state_seq == seq,
+            )?;
+            match got {
+                Waited::Got(cmd) => {
+                    let now = monotonic_ns();
+                    self.took(&cmd, now);
+                    self.commands.fresh(now);
+                    self.apply(&cmd);
+                }
+                Waited::TimedOut => {
+                    return Err(PlantNodeError::LockstepTimeout {
+                        seq,
+                        step: k,
+                        sim_time: self.plant.time(),
+                        waited_ms: self.timeout_ns / 1_000_000,
+                    });
+                }
+                Waited::Interrupted => {
+                    self.publish(flags::END_OF_RUN)?;
+                    return Ok(Flow::End("signal"));
                 }
             }
-            if self.record_with(&r) {
-                self.publish(flags::END_OF_RUN | flags::DIVERGED)?;
-                ended = "diverged";
-                break;
-            }
-            if k >= self.opts.body.timing.steps {
-                break;
-            }
-            let overruns = pacer.as_deref().map_or(0, |p| p.stats().overruns);
-            self.status(iter_start, overruns);
-            self.plant.step();
-            self.times.step.record(monotonic_ns() - iter_start);
-            if let Some(p) = pacer.as_deref_mut() {
-                p.finish_step();
-            }
-            if self.shutdown.requested() {
-                self.publish(flags::END_OF_RUN)?;
-                ended = "signal";
-                break;
-            }
         }
-        Ok((ended, Some(alloc_count::disarm())))
+        if self.record_with(&r) {
+            self.publish(flags::END_OF_RUN | flags::DIVERGED)?;
+            return Ok(Flow::End("diverged"));
+        }
+        if k >= self.opts.body.timing.steps {
+            return Ok(Flow::End("completed"));
+        }
+        self.status(iter_start);
+        self.plant.step();
+        self.times.step.record(monotonic_ns() - iter_start);
+        Ok(Flow::Go)
     }
 
-    /// Drains the commands that arrived: the newest fresh one, or none. Foreign, older and
-    /// too-old commands are counted as stale and not applied.
-    #[inline]
-    fn take_fresh(
-        &mut self,
-        now: u64,
-        timeout_ns: u64,
-        last_applied_state: u64,
-    ) -> Result<Option<RotorCommand>, PlantNodeError> {
-        let mut fresh: Option<RotorCommand> = None;
-        let awaited = last_applied_state..self.seq;
-        while let Some(cmd) = self.link.receive()? {
-            if !self
-                .c
-                .admit(&cmd, self.session, awaited.clone(), &mut self.events)
-            {
-                continue;
-            }
-            if now.saturating_sub(cmd.publish_ns) > timeout_ns {
-                self.c.stale += 1;
-                self.events.emit(LoopEvent::Stale {
-                    what: "RotorCommand",
-                    total: self.c.stale,
-                });
-                continue;
-            }
-            self.latency
-                .record(now.saturating_sub(cmd.state_publish_ns));
-            self.controller_compute.record(cmd.compute_ns);
-            fresh = Some(cmd);
-        }
-        Ok(fresh)
-    }
-
-    /// The real-time loop of `free` and `triggered`.
-    ///
-    /// A control tick with no fresh command since the one before is *late*: the plant holds the
-    /// last command (as it does between ticks anyway) and counts it. Only a silence longer than
-    /// `cmd_timeout` means the controller is lost: failsafe, until fresh commands come back.
-    fn free(&mut self, pacer: &mut Pacer) -> Result<(&'static str, Option<u64>), PlantNodeError> {
-        let timeout_ns = self.opts.cmd_timeout.as_nanos() as u64;
-        // Unarmed until the controller answers: republish State 0 until a command comes.
+    /// Free and triggered, before the loop: unarmed until the controller answers, State 0 is
+    /// published again and again until a command comes. False if a signal came first.
+    fn arm(&mut self) -> Result<bool, PlantNodeError> {
         let arming_since = monotonic_ns();
         let first = loop {
             let seq = self.publish(0)?;
@@ -657,7 +589,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             )?;
             match got {
                 Waited::Got(cmd) => break cmd,
-                Waited::Interrupted => return Ok(("signal", None)),
+                Waited::Interrupted => return Ok(false),
                 Waited::TimedOut => {
                     let waited = (monotonic_ns() - arming_since) as f64 / 1e9;
                     if !self.link.peer_present()
@@ -673,141 +605,132 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
         };
         self.apply(&first);
         self.commands.fresh(monotonic_ns());
+        self.last_applied_state = first.state_seq;
         self.events.emit(LoopEvent::Armed {
             sim_time: self.plant.time(),
         });
-        tracing::info!(
-            "plant: flying ({}, {} Hz, {} s)",
-            self.opts.node.sync,
-            self.opts.body.timing.plant_rate_hz,
-            self.opts.body.timing.duration_s
-        );
-        let mut last_applied_state = first.state_seq;
-        let mut failsafe_since: Option<u64> = None;
-        // Whether a fresh command came since the last control tick.
-        let mut fresh_since_tick = true;
-        let mut ended = "completed";
+        Ok(true)
+    }
 
-        let triggered = self.opts.node.sync == SyncMode::Triggered;
+    /// Drains the commands that arrived: the newest fresh one, or none. Foreign, older and
+    /// too-old commands are counted as stale and not applied.
+    #[inline]
+    fn take_fresh(&mut self, now: u64) -> Result<Option<RotorCommand>, PlantNodeError> {
+        let mut fresh: Option<RotorCommand> = None;
+        let awaited = self.last_applied_state..self.seq;
+        while let Some(cmd) = self.link.receive()? {
+            if !self
+                .c
+                .admit(&cmd, self.session, awaited.clone(), &mut self.events)
+            {
+                continue;
+            }
+            if now.saturating_sub(cmd.publish_ns) > self.timeout_ns {
+                self.c.peer.refuse_stale("RotorCommand", &mut self.events);
+                continue;
+            }
+            self.took(&cmd, now);
+            fresh = Some(cmd);
+        }
+        Ok(fresh)
+    }
+
+    /// The turn of `free` and `triggered`, on the plant's clock.
+    ///
+    /// A control tick with no fresh command since the one before is *late*: the plant holds the
+    /// last command (as it does between ticks anyway) and counts it. Only a silence longer than
+    /// `cmd_timeout` means the controller is lost: failsafe, until fresh commands come back.
+    #[inline]
+    fn free(&mut self, turn: Turn) -> Result<Flow, PlantNodeError> {
+        let now = turn.woke_ns;
+        let k = self.plant.steps();
         let ratio = self.opts.body.timing.ratio;
-        // Triggered: how long the plant waits in a tick for the answer to its State.
-        let answer_budget = self.opts.body.timing.period_ns() / 2;
-        pacer.start();
-        alloc_count::arm();
-        loop {
-            let tick = pacer.wait();
-            let now = tick.woke_ns;
-            self.tick_late_ns = Some(now.saturating_sub(tick.deadline_ns));
-            self.overruns = Some(pacer.stats().overruns);
-            let k = self.plant.steps();
-            // The newest fresh command wins; older and foreign ones are counted, not applied.
-            let mut fresh = self.take_fresh(now, timeout_ns, last_applied_state)?;
-            let mut published = false;
-            if triggered && k.is_multiple_of(ratio) {
-                // Ask, and apply the answer in this very step if it comes within the budget.
-                let seq = self.publish(if failsafe_since.is_some() {
-                    flags::FAILSAFE
-                } else {
-                    0
-                })?;
-                published = true;
-                let (session, link, c, events) =
-                    (self.session, &self.link, &mut self.c, &mut self.events);
-                let got = wait_for(
-                    link,
-                    self.opts.node.wait,
-                    answer_budget,
-                    self.shutdown,
-                    |m| {
-                        c.admit(m, session, last_applied_state..seq + 1, events)
-                            && m.state_seq == seq
-                    },
-                )?;
-                if let Waited::Got(cmd) = got {
-                    self.latency
-                        .record(monotonic_ns().saturating_sub(cmd.state_publish_ns));
-                    self.controller_compute.record(cmd.compute_ns);
-                    fresh = Some(cmd);
-                }
+        // The newest fresh command wins; older and foreign ones are counted, not applied.
+        let mut fresh = self.take_fresh(now)?;
+        let mut published = false;
+        if self.opts.node.sync == SyncMode::Triggered && k.is_multiple_of(ratio) {
+            // Ask, and apply the answer in this very step if it comes within half a step.
+            let seq = self.publish(self.failsafe_flag())?;
+            published = true;
+            let answer_budget = self.opts.body.timing.period_ns() / 2;
+            let (session, link, c, events, from) = (
+                self.session,
+                &self.link,
+                &mut self.c,
+                &mut self.events,
+                self.last_applied_state,
+            );
+            let got = wait_for(
+                link,
+                self.opts.node.wait,
+                answer_budget,
+                self.shutdown,
+                |m| c.admit(m, session, from..seq + 1, events) && m.state_seq == seq,
+            )?;
+            if let Waited::Got(cmd) = got {
+                self.took(&cmd, monotonic_ns());
+                fresh = Some(cmd);
             }
-            let now = if published { monotonic_ns() } else { now };
-            match (fresh, failsafe_since) {
-                (Some(cmd), since) => {
-                    if let Some(since) = since {
-                        let lasted = now - since;
-                        self.c.failsafe_exits += 1;
-                        self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(lasted);
-                        self.events.emit(LoopEvent::FailsafeLeft {
-                            sim_time: self.plant.time(),
-                            lasted_ns: lasted,
-                        });
-                        failsafe_since = None;
-                        self.failsafe = false;
-                    }
-                    self.commands.fresh(now);
-                    fresh_since_tick = true;
-                    last_applied_state = cmd.state_seq;
-                    self.apply(&cmd);
-                }
-                (None, None) if self.commands.gap(now) > timeout_ns => {
-                    failsafe_since = Some(now);
-                    self.failsafe = true;
-                    self.c.failsafe_entries += 1;
-                    let zero = self.opts.failsafe == FailsafeMode::Zero;
-                    if zero {
-                        let _ = self.plant.set_rotor_command([0.0; 4]);
-                    }
-                    self.events.emit(LoopEvent::FailsafeEntered {
+        }
+        let now = if published { monotonic_ns() } else { now };
+        match (fresh, self.failsafe_since) {
+            (Some(cmd), since) => {
+                if let Some(since) = since {
+                    let lasted = now - since;
+                    self.c.failsafe_exits += 1;
+                    self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(lasted);
+                    self.events.emit(LoopEvent::FailsafeLeft {
                         sim_time: self.plant.time(),
-                        silent_ns: self.commands.gap(now),
-                        zero,
+                        lasted_ns: lasted,
                     });
+                    self.failsafe_since = None;
                 }
-                (None, Some(since)) => {
-                    self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(now - since);
+                self.commands.fresh(now);
+                self.fresh_since_tick = true;
+                self.last_applied_state = cmd.state_seq;
+                self.apply(&cmd);
+            }
+            (None, None) if self.commands.gap(now) > self.timeout_ns => {
+                self.failsafe_since = Some(now);
+                self.c.failsafe_entries += 1;
+                let zero = self.opts.failsafe == FailsafeMode::Zero;
+                if zero {
+                    let _ = self.plant.set_rotor_command([0.0; 4]);
                 }
-                (None, None) => {}
+                self.events.emit(LoopEvent::FailsafeEntered {
+                    sim_time: self.plant.time(),
+                    silent_ns: self.commands.gap(now),
+                    zero,
+                });
             }
-            if k.is_multiple_of(ratio) {
-                if !fresh_since_tick {
-                    self.commands.late_tick();
-                }
-                fresh_since_tick = false;
+            (None, Some(since)) => {
+                self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(now - since);
             }
-            let diverged = self.record();
-            let fs = if failsafe_since.is_some() {
-                flags::FAILSAFE
-            } else {
-                0
-            };
-            if diverged {
-                self.publish(fs | flags::END_OF_RUN | flags::DIVERGED)?;
-                ended = "diverged";
-                break;
-            }
-            if !published {
-                self.publish(fs)?;
-            } else if k >= self.opts.body.timing.steps {
-                // The asking State was the last: say so once more, with the end flag set.
-                self.publish(fs | flags::END_OF_RUN)?;
-            }
-            if k >= self.opts.body.timing.steps {
-                break;
-            }
-            self.status(now, pacer.stats().overruns);
-            self.plant.step();
-            pacer.finish_step();
-            if self.shutdown.requested() {
-                // The state the last step reached is logged too: the log ends where the body is.
-                self.record();
-                self.publish(fs | flags::END_OF_RUN)?;
-                ended = "signal";
-                break;
-            }
+            (None, None) => {}
         }
-        if let Some(since) = failsafe_since {
-            self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(monotonic_ns() - since);
+        if k.is_multiple_of(ratio) {
+            if !self.fresh_since_tick {
+                self.commands.late_tick();
+            }
+            self.fresh_since_tick = false;
         }
-        Ok((ended, Some(alloc_count::disarm())))
+        let diverged = self.record();
+        let fs = self.failsafe_flag();
+        if diverged {
+            self.publish(fs | flags::END_OF_RUN | flags::DIVERGED)?;
+            return Ok(Flow::End("diverged"));
+        }
+        if !published {
+            self.publish(fs)?;
+        } else if k >= self.opts.body.timing.steps {
+            // The asking State was the last: say so once more, with the end flag set.
+            self.publish(fs | flags::END_OF_RUN)?;
+        }
+        if k >= self.opts.body.timing.steps {
+            return Ok(Flow::End("completed"));
+        }
+        self.status(now);
+        self.plant.step();
+        Ok(Flow::Go)
     }
 }

@@ -3,11 +3,10 @@
 use hil_bridge::observation::DropCounts;
 use hil_bridge::wire::WireError;
 use hil_loop::histogram::LatencySummary;
-use hil_loop::pacer::PacerError;
+use hil_node::error::NodeError;
 use hil_plant::plant::PlantError;
 use hil_record::recording::RecordingFigures;
 use hil_record::report::FlightSummary;
-use hil_record::runlog::RunLogError;
 use serde::Serialize;
 use thiserror::Error;
 
@@ -16,15 +15,11 @@ use crate::betaflight::report::{BetaflightError, BetaflightFigures};
 #[derive(Debug, Error)]
 pub enum VehicleError {
     #[error(transparent)]
+    Node(NodeError),
+    #[error(transparent)]
     Wire(#[from] WireError),
     #[error(transparent)]
     Plant(#[from] PlantError),
-    #[error(transparent)]
-    Log(#[from] RunLogError),
-    #[error(transparent)]
-    Pacer(#[from] PacerError),
-    #[error(transparent)]
-    Rt(#[from] hil_loop::rt::RtError),
     #[error(transparent)]
     Betaflight(#[from] BetaflightError),
     #[error("no command from the bridge over {link} for {waited_ms} ms (at t = {sim_time:.3} s)")]
@@ -34,6 +29,8 @@ pub enum VehicleError {
         sim_time: f64,
     },
 }
+
+hil_node::node_error!(VehicleError);
 
 #[derive(Debug, Clone, Serialize)]
 pub struct VehicleReport {

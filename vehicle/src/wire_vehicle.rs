@@ -21,6 +21,7 @@ use hil_record::report::histogram_map;
 use hil_bridge::codec::{Protocol, Received, VehicleCodec};
 use hil_bridge::wire::{self, Wire, WireError};
 
+use hil_node::drive::{Flow, Turn, Turns, drive};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
 use hil_plant::body;
@@ -52,6 +53,8 @@ struct Vehicle<'a> {
     /// For the recording: how late this tick woke (free), the last round trip (lockstep).
     tick_late_ns: Option<u64>,
     round_trip_ns: Option<u64>,
+    /// Lockstep over ArduPilot JSON: the frame count of the servo packet applied last.
+    last_frame: Option<u32>,
 }
 
 /// How often a vehicle waiting for its first command sends its state again (ns).
@@ -91,12 +94,10 @@ pub fn run(opts: &VehicleOptions, shutdown: &Shutdown) -> Result<VehicleReport, 
         status: StatusTimer::default(),
         tick_late_ns: None,
         round_trip_ns: None,
+        last_frame: None,
     };
     let started = monotonic_ns();
-    let ended = match opts.sync {
-        SyncMode::Lockstep => v.lockstep(),
-        _ => v.free(),
-    };
+    let ended = v.fly();
     let wall = (monotonic_ns() - started) as f64 / 1e9;
     // A failed flight drops its record unfinished (its threads still write what they have).
     let ended = ended?;
@@ -265,128 +266,167 @@ impl Vehicle<'_> {
         }
     }
 
-    fn lockstep(&mut self) -> Result<&'static str, VehicleError> {
-        let json = self.opts.protocol == Protocol::ArdupilotJson;
-        let mut last_frame: Option<u32> = None;
-        if json {
-            // The bridge's first packet only starts the physics: answer it with state 0.
-            let Some(first) = self.wait_command(&|_| true, false)? else {
-                return Ok("signal");
-            };
-            last_frame = first.frame_count;
-            self.send_state()?;
-        } else {
-            // State 0 again and again until the bridge answers it: a listening vehicle learns
-            // where the bridge is only from the bridge's first datagram.
-            let start = monotonic_ns();
-            let limit = self.opts.peer_timeout.as_nanos() as u64;
-            let omega_max = self.opts.body.params.omega_max;
-            let first = loop {
-                self.send_state()?;
-                let mut got = None;
-                let until = monotonic_ns() + 20_000_000;
-                while got.is_none() && monotonic_ns() < until {
-                    if let Some(n) = self.recv(Duration::from_millis(5))? {
-                        self.codec.feed(&self.buf[..n], omega_max, &mut |r| {
-                            if r.time_usec == Some(0) {
-                                got = Some(r);
-                            }
-                        });
-                    }
-                }
-                if let Some(r) = got {
-                    break r;
-                }
-                if self.shutdown.requested() {
-                    return Ok("signal");
-                }
-                if monotonic_ns() - start > limit {
-                    return Err(VehicleError::NoCommand {
-                        link: self.wire.describe(),
-                        waited_ms: limit / 1_000_000,
-                        sim_time: 0.0,
-                    });
-                }
-            };
-            self.apply(&first);
-            if self.record() {
-                return Ok("diverged");
+    /// The flight: the first exchange with the bridge, then the loop; how it ended.
+    fn fly(&mut self) -> Result<&'static str, VehicleError> {
+        let shutdown = self.shutdown;
+        if self.opts.sync == SyncMode::Lockstep {
+            if let Some(how) = self.start_lockstep()? {
+                return Ok(how);
             }
-            self.plant.step();
-            self.send_state()?;
+            return Ok(drive(self, None, shutdown)?.how);
         }
-        loop {
-            let t = self.time_usec();
-            let lf = last_frame;
-            let wanted = move |r: &Received| match (r.time_usec, r.frame_count) {
-                (Some(ts), _) => ts == t,
-                (None, Some(fc)) => lf.is_none_or(|l| fc != l),
-                _ => false,
-            };
-            let Some(cmd) = self.wait_command(&wanted, false)? else {
-                return Ok("signal");
-            };
-            let round_trip = monotonic_ns() - self.sent_ns;
-            self.round_trip.record(round_trip);
-            self.round_trip_ns = Some(round_trip);
-            last_frame = cmd.frame_count.or(last_frame);
-            self.apply(&cmd);
-            if self.record() {
-                return Ok("diverged");
-            }
-            if self.plant.steps() >= self.opts.body.timing.steps {
-                return Ok("completed");
-            }
-            self.plant.step();
-            self.send_state()?;
-        }
-    }
-
-    fn free(&mut self) -> Result<&'static str, VehicleError> {
         let mut pacer = Pacer::new(PacerConfig::new(
             self.opts.body.timing.period_ns(),
             self.opts.wait,
         ))?;
-        // Announce ourselves, then fly once the bridge answers.
-        self.send_state()?;
-        let Some(first) = self.wait_command(&|_| true, true)? else {
+        if !self.start_free()? {
             return Ok("signal");
-        };
-        self.apply(&first);
-        let omega_max = self.opts.body.params.omega_max;
+        }
         let grant = hil_loop::rt::apply(&self.opts.rt)?;
         grant.log();
-        pacer.start();
-        loop {
-            let tick = pacer.wait();
-            self.tick_late_ns = Some(tick.woke_ns.saturating_sub(tick.deadline_ns));
-            let mut newest = None;
-            let mut came = 0;
-            while let Some(n) = self.recv(Duration::ZERO)? {
-                self.codec.feed(&self.buf[..n], omega_max, &mut |r| {
-                    came += 1;
-                    newest = Some(r);
+        Ok(drive(self, Some(&mut pacer), shutdown)?.how)
+    }
+
+    /// Lockstep, before the loop: the first exchange with the bridge, which differs by protocol.
+    /// The end of the flight if it ended there (a signal, or at once).
+    fn start_lockstep(&mut self) -> Result<Option<&'static str>, VehicleError> {
+        if self.opts.protocol == Protocol::ArdupilotJson {
+            // The bridge's first packet only starts the physics: answer it with state 0.
+            let Some(first) = self.wait_command(&|_| true, false)? else {
+                return Ok(Some("signal"));
+            };
+            self.last_frame = first.frame_count;
+            self.send_state()?;
+            return Ok(None);
+        }
+        // State 0 again and again until the bridge answers it: a listening vehicle learns
+        // where the bridge is only from the bridge's first datagram.
+        let start = monotonic_ns();
+        let limit = self.opts.peer_timeout.as_nanos() as u64;
+        let omega_max = self.opts.body.params.omega_max;
+        let first = loop {
+            self.send_state()?;
+            let mut got = None;
+            let until = monotonic_ns() + 20_000_000;
+            while got.is_none() && monotonic_ns() < until {
+                if let Some(n) = self.recv(Duration::from_millis(5))? {
+                    self.codec.feed(&self.buf[..n], omega_max, &mut |r| {
+                        if r.time_usec == Some(0) {
+                            got = Some(r);
+                        }
+                    });
+                }
+            }
+            if let Some(r) = got {
+                break r;
+            }
+            if self.shutdown.requested() {
+                return Ok(Some("signal"));
+            }
+            if monotonic_ns() - start > limit {
+                return Err(VehicleError::NoCommand {
+                    link: self.wire.describe(),
+                    waited_ms: limit / 1_000_000,
+                    sim_time: 0.0,
                 });
             }
-            self.received += came;
-            if let Some(r) = newest {
-                self.apply(&r);
-            }
-            if self.record() {
-                return Ok("diverged");
-            }
-            self.send_state()?;
-            if self.plant.steps() >= self.opts.body.timing.steps {
-                return Ok("completed");
-            }
-            self.plant.step();
-            pacer.finish_step();
-            self.overruns = pacer.stats().overruns;
-            if self.shutdown.requested() {
-                // The state the last step reached is logged too: the log ends where the body is.
-                self.record();
-                return Ok("signal");
-            }
+        };
+        self.apply(&first);
+        Ok(match self.step_on()? {
+            Flow::End(how) => Some(how),
+            Flow::Go => None,
+        })
+    }
+
+    /// The lockstep turn: the command answering the state sent, one step, the next state.
+    fn lockstep(&mut self) -> Result<Flow, VehicleError> {
+        let t = self.time_usec();
+        let lf = self.last_frame;
+        let wanted = move |r: &Received| match (r.time_usec, r.frame_count) {
+            (Some(ts), _) => ts == t,
+            (None, Some(fc)) => lf.is_none_or(|l| fc != l),
+            _ => false,
+        };
+        let Some(cmd) = self.wait_command(&wanted, false)? else {
+            return Ok(Flow::End("signal"));
+        };
+        let round_trip = monotonic_ns() - self.sent_ns;
+        self.round_trip.record(round_trip);
+        self.round_trip_ns = Some(round_trip);
+        self.last_frame = cmd.frame_count.or(self.last_frame);
+        self.apply(&cmd);
+        self.step_on()
+    }
+
+    /// Free, before the loop: announce ourselves, then fly once the bridge answers. False if a
+    /// signal came first.
+    fn start_free(&mut self) -> Result<bool, VehicleError> {
+        self.send_state()?;
+        let Some(first) = self.wait_command(&|_| true, true)? else {
+            return Ok(false);
+        };
+        self.apply(&first);
+        Ok(true)
+    }
+
+    /// The free turn: the newest command in, the state out, one step.
+    fn free(&mut self, turn: Turn) -> Result<Flow, VehicleError> {
+        self.tick_late_ns = turn.late_ns;
+        self.overruns = turn.overruns.unwrap_or(0);
+        let omega_max = self.opts.body.params.omega_max;
+        let mut newest = None;
+        let mut came = 0;
+        while let Some(n) = self.recv(Duration::ZERO)? {
+            self.codec.feed(&self.buf[..n], omega_max, &mut |r| {
+                came += 1;
+                newest = Some(r);
+            });
         }
+        self.received += came;
+        if let Some(r) = newest {
+            self.apply(&r);
+        }
+        if self.record() {
+            return Ok(Flow::End("diverged"));
+        }
+        self.send_state()?;
+        if self.plant.steps() >= self.opts.body.timing.steps {
+            return Ok(Flow::End("completed"));
+        }
+        self.plant.step();
+        Ok(Flow::Go)
+    }
+
+    /// Lockstep, a command applied: the step logged, taken, and the next state sent.
+    fn step_on(&mut self) -> Result<Flow, VehicleError> {
+        if self.record() {
+            return Ok(Flow::End("diverged"));
+        }
+        if self.plant.steps() >= self.opts.body.timing.steps {
+            return Ok(Flow::End("completed"));
+        }
+        self.plant.step();
+        self.send_state()?;
+        Ok(Flow::Go)
+    }
+}
+
+/// The vehicle's turn: one step of the body, in lockstep with the bridge or on its own clock.
+impl Turns for Vehicle<'_> {
+    type Error = VehicleError;
+
+    fn turn(&mut self, turn: Turn) -> Result<Flow, VehicleError> {
+        match self.opts.sync {
+            SyncMode::Lockstep => self.lockstep(),
+            _ => self.free(turn),
+        }
+    }
+
+    fn stopped(&mut self) -> Result<(), VehicleError> {
+        if self.opts.sync != SyncMode::Lockstep {
+            // The state the last step reached is logged too: the log ends where the body is.
+            self.record();
+        }
+        Ok(())
     }
 }

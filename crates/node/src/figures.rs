@@ -7,11 +7,12 @@ use hil_loop::alloc_count;
 use hil_loop::clock::{monotonic_ns, thread_context_switches};
 use hil_loop::freshness::Freshness;
 use hil_loop::histogram::LatencyHistogram;
-use hil_loop::pacer::{LoopStats, WaitStrategy};
+use hil_loop::pacer::LoopStats;
 use hil_loop::rt::RtItem;
-use hil_loop::sync::SyncMode;
 use hil_record::report::{ProcessFigures, histogram_map};
 
+use crate::drive::Ended;
+use crate::options::NodeOptions;
 use crate::recorder::Recorded;
 
 /// Started just before a loop runs: what the loop thread did from then on.
@@ -86,8 +87,9 @@ impl LoopTimes {
 /// [`ProcessFigures`] of it, and the node fills in the figures only it has (its compute, its
 /// latency, its failsafes).
 pub struct LoopEnd<'a> {
-    pub sync: SyncMode,
-    pub wait: WaitStrategy,
+    /// What the node was run with (its sync, its wait, whether to export the histograms).
+    pub node: &'a NodeOptions,
+    pub ended: Ended,
     /// Loop iterations (plant: steps; controller: commands published).
     pub steps: u64,
     /// The pacer's figures, and whether it paced the loop (else [`LoopTimes`] has them).
@@ -101,23 +103,19 @@ pub struct LoopEnd<'a> {
     pub rejected: u64,
     pub dropped: u64,
     pub meter: LoopMeter,
-    /// What the armed loop counted, if it ran.
-    pub allocations: Option<u64>,
     pub rt: &'a [RtItem],
-    pub ended: &'a str,
     pub transport: &'static str,
     pub recorded: Recorded,
-    /// The node's own histograms, exported beside the loop's when `export` is set.
+    /// The node's own histograms, exported beside the loop's when asked for.
     pub histograms: &'a [(&'a str, &'a LatencyHistogram)],
-    pub export: bool,
 }
 
 impl LoopEnd<'_> {
     /// The process figures; those only some nodes have are `None` for the node to fill in.
     pub fn figures(self) -> ProcessFigures {
         let (wake_late, period, step) = self.times.pick(self.paced, self.pacer);
-        let (loop_allocations, ipc_allocations) = allocations(self.allocations);
-        let histograms = self.export.then(|| {
+        let (loop_allocations, ipc_allocations) = allocations(self.ended.allocations);
+        let histograms = self.node.export_histograms.then(|| {
             let mut all = self.histograms.to_vec();
             all.extend([
                 ("gap_ns", self.peer.gaps()),
@@ -129,8 +127,8 @@ impl LoopEnd<'_> {
         });
         ProcessFigures {
             pid: std::process::id(),
-            sync: self.sync.to_string(),
-            wait: self.wait.to_string(),
+            sync: self.node.sync.to_string(),
+            wait: self.node.wait.to_string(),
             steps: self.steps,
             overruns: self.pacer.overruns,
             wake_late_ns: wake_late.summary(),
@@ -158,7 +156,7 @@ impl LoopEnd<'_> {
             context_switches: self.meter.context_switches(),
             dropped_log_rows: self.recorded.dropped_rows,
             rt: self.rt.to_vec(),
-            ended: self.ended.into(),
+            ended: self.ended.how.into(),
             transport: self.transport.into(),
             histograms,
             recording: self.recorded.recording,

@@ -4,7 +4,7 @@
 //! A node's loop has one shape: open the link to its peer on whatever transport
 //! ([`connect`]), start the record of the flight ([`recorder`]), wait for the peer
 //! ([`peer::wait_for_peer`]), ask for real time, then tick (paced by `hil_loop::pacer`, or driven
-//! by the peer in lockstep): receive, admit what the peer sent ([`peer::PeerSequence`]: its
+//! by the peer in lockstep): receive, admit what the peer sent ([`peer::PeerBook`]: its
 //! session, replays, gaps), step, publish, watch the peer's silence (`hil_loop::freshness`),
 //! say how it goes every 100 ms ([`status::StatusTimer`]), and at the end measure the loop
 //! the same way for every node ([`figures`]) and close the record. Each node supplies only what
@@ -25,6 +25,8 @@
 //! ```
 
 pub mod connect;
+pub mod drive;
+pub mod error;
 pub mod figures;
 pub mod options;
 pub mod peer;

@@ -12,6 +12,8 @@ use hil_loop::sync::SyncMode;
 use hil_record::log_writer::LogOptions;
 use hil_record::recording::Recording;
 
+use crate::connect::{ConnectError, OnLink, Side, connect};
+
 /// The options every node shares; each node's own options hold one beside what only it needs.
 #[derive(Debug, Clone)]
 pub struct NodeOptions {
@@ -31,4 +33,23 @@ pub struct NodeOptions {
     pub log: Option<LogOptions>,
     /// The MCAP file and the live view, opened by the caller before the flight.
     pub recording: Option<Recording>,
+}
+
+impl NodeOptions {
+    /// Opens `role`'s link to its peer as side `S` of the run, on the node's transport, and runs
+    /// `body` on it (see [`connect`]). Lockstep's link is lossless.
+    pub fn connect<S: Side, B: OnLink<S::Out, S::In>>(
+        &self,
+        role: &str,
+        body: B,
+    ) -> Result<B::Output, ConnectError> {
+        connect::<S, B>(
+            role,
+            &self.transport,
+            &self.topics,
+            &self.ipc,
+            self.sync == SyncMode::Lockstep,
+            body,
+        )
+    }
 }

@@ -27,6 +27,7 @@ use hil_loop::clock::monotonic_ns;
 use hil_loop::histogram::{LatencyHistogram, LatencySummary};
 use hil_loop::pacer::{Pacer, PacerConfig};
 use hil_loop::shutdown::Shutdown;
+use hil_node::drive::{Flow, Turn, Turns, drive};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
 use hil_plant::body;
@@ -103,6 +104,8 @@ struct Fly<'a> {
     wire: Box<dyn Wire>,
     rc_wire: Box<dyn Wire>,
     monitor: Monitor,
+    /// Where the monitor asks Betaflight over MSP.
+    msp_at: SocketAddr,
     plant: Plant,
     pilot: Pilot,
     stats: FlightStats,
@@ -131,6 +134,13 @@ struct Fly<'a> {
     failsafe_entries: u64,
     status: StatusTimer,
     overruns: u64,
+    /// Preparing: since when RC has gone out and the arming-disable flags have been clear, and
+    /// the moment Betaflight was ready (t = 0). Flying: the plant steps so far.
+    phase: Phase,
+    rc_since: Option<u64>,
+    clear_since: Option<u64>,
+    ready_ns: Option<u64>,
+    k: u64,
     // Flight figures.
     max_tilt: f64,
     takeoff_s: Option<f64>,
@@ -193,6 +203,7 @@ pub fn run(
         wire,
         rc_wire,
         monitor: Monitor::spawn(msp_at),
+        msp_at,
         pilot: Pilot::new(&bf.pilot, &opts.body.params, initial),
         plant,
         stats: FlightStats::new(opts.body.timing.duration_s),
@@ -220,6 +231,11 @@ pub fn run(
         failsafe_entries: 0,
         status: StatusTimer::default(),
         overruns: 0,
+        phase: Phase::Prepare,
+        rc_since: None,
+        clear_since: None,
+        ready_ns: None,
+        k: 0,
         max_tilt: 0.0,
         takeoff_s: None,
         alt_sum_sq: 0.0,
@@ -232,10 +248,7 @@ pub fn run(
     // The loop paces itself in real time, as `hil vehicle --sync free` does.
     let grant = hil_loop::rt::apply(&opts.rt)?;
     grant.log();
-    let result = f.prepare(&mut pacer, msp_at).and_then(|ready| match ready {
-        Some(ready_ns) => f.fly(&mut pacer).map(|how| (how, ready_ns)),
-        None => Ok(("signal", monotonic_ns())),
-    });
+    let result = f.prepare_then_fly(&mut pacer);
     // Whatever happened, leave Betaflight disarmed: switches low, throttle down.
     f.send_rc(&Sticks::IDLE);
     let msp_view = f.monitor.finish();
@@ -364,69 +377,74 @@ impl Fly<'_> {
         }
     }
 
-    /// Until Betaflight allows arming: the ns it did, or `None` on a signal.
-    fn prepare(
-        &mut self,
-        pacer: &mut Pacer,
-        msp_at: SocketAddr,
-    ) -> Result<Option<u64>, VehicleError> {
+    /// Both phases on one pacer: the ns Betaflight was ready at and how the flight ended.
+    fn prepare_then_fly(&mut self, pacer: &mut Pacer) -> Result<(&'static str, u64), VehicleError> {
+        let shutdown = self.shutdown;
+        drive(self, Some(pacer), shutdown)?;
+        let Some(ready_ns) = self.ready_ns else {
+            return Ok(("signal", monotonic_ns()));
+        };
+        pacer.reset_stats();
+        self.phase = Phase::Fly;
+        self.monitor.shared().set_flying();
+        let how = drive(self, Some(pacer), shutdown)?.how;
+        Ok((how, ready_ns))
+    }
+
+    /// A turn until Betaflight allows arming: [`Flow::End`] once it does.
+    fn prepare(&mut self, turn: Turn) -> Result<Flow, VehicleError> {
         let limit = self.opts.peer_timeout.as_nanos() as u64;
         let rc_every = rc_every(self.opts.body.timing.plant_rate_hz);
-        let mut rc_since: Option<u64> = None;
-        let mut clear_since: Option<u64> = None;
-        pacer.start();
-        loop {
-            let tick = pacer.wait();
-            if self.shutdown.requested() {
-                return Ok(None);
+        let now = monotonic_ns();
+        self.drain()?;
+        self.plant_publish();
+        if self.monitor.shared().answered() {
+            if turn.index.is_multiple_of(rc_every) {
+                self.send_rc(&Sticks::IDLE);
+                self.rc_since.get_or_insert(now);
             }
-            let now = monotonic_ns();
-            self.drain()?;
-            self.plant_publish();
-            if self.monitor.shared().answered() {
-                if tick.index.is_multiple_of(rc_every) {
-                    self.send_rc(&Sticks::IDLE);
-                    rc_since.get_or_insert(now);
-                }
-                self.send_state()?;
-            }
-            let waited = now.saturating_sub(self.t0_ns);
-            let settled = rc_since.is_some_and(|t| now.saturating_sub(t) >= RC_SETTLE_NS);
-            let flags = self.monitor.shared().arming_disabled();
-            if settled && flags == Some(0) {
-                clear_since.get_or_insert(now);
-            } else {
-                clear_since = None;
-            }
-            if clear_since.is_some_and(|t| now.saturating_sub(t) >= FLAGS_CLEAR_NS) {
-                pacer.finish_step();
-                pacer.reset_stats();
-                return Ok(Some(now));
-            }
-            if waited > limit {
-                let waited_s = waited as f64 / 1e9;
-                let shared = self.monitor.shared();
-                return Err(if shared.answered() {
-                    let mut flags = flags
-                        .map_or_else(|| "no status came".to_owned(), msp::arming_disable_names);
-                    if shared.pid_cycle_us() == 0 {
-                        flags.push_str(
-                            "; its PID loop has never run (a SITL boot whose scheduler never \
-                             starts it: start it again, as scripts/betaflight-sitl.sh does)",
-                        );
-                    }
-                    BetaflightError::ArmingRefused { waited_s, flags }
-                } else {
-                    BetaflightError::NotAnswering {
-                        addr: msp_at,
-                        waited_s,
-                        last: "no answer".into(),
-                    }
-                }
-                .into());
-            }
-            pacer.finish_step();
+            self.send_state()?;
         }
+        let waited = now.saturating_sub(self.t0_ns);
+        let settled = self
+            .rc_since
+            .is_some_and(|t| now.saturating_sub(t) >= RC_SETTLE_NS);
+        let flags = self.monitor.shared().arming_disabled();
+        if settled && flags == Some(0) {
+            self.clear_since.get_or_insert(now);
+        } else {
+            self.clear_since = None;
+        }
+        if self
+            .clear_since
+            .is_some_and(|t| now.saturating_sub(t) >= FLAGS_CLEAR_NS)
+        {
+            self.ready_ns = Some(now);
+            return Ok(Flow::End("ready"));
+        }
+        if waited > limit {
+            let waited_s = waited as f64 / 1e9;
+            let shared = self.monitor.shared();
+            return Err(if shared.answered() {
+                let mut flags =
+                    flags.map_or_else(|| "no status came".to_owned(), msp::arming_disable_names);
+                if shared.pid_cycle_us() == 0 {
+                    flags.push_str(
+                        "; its PID loop has never run (a SITL boot whose scheduler never \
+                         starts it: start it again, as scripts/betaflight-sitl.sh does)",
+                    );
+                }
+                BetaflightError::ArmingRefused { waited_s, flags }
+            } else {
+                BetaflightError::NotAnswering {
+                    addr: self.msp_at,
+                    waited_s,
+                    last: "no answer".into(),
+                }
+            }
+            .into());
+        }
+        Ok(Flow::Go)
     }
 
     fn plant_publish(&self) {
@@ -459,96 +477,89 @@ impl Fly<'_> {
         self.stats.control_update(false);
     }
 
-    fn fly(&mut self, pacer: &mut Pacer) -> Result<&'static str, VehicleError> {
+    /// A turn of the flight: the newest motor packet in, the body logged, the sticks moved, the
+    /// state out, one step.
+    fn fly(&mut self, turn: Turn) -> Result<Flow, VehicleError> {
         let rc_every = rc_every(self.opts.body.timing.plant_rate_hz);
         let timeout = self.bf.cmd_timeout.as_nanos() as u64;
         let alt = self.pilot.hover_altitude();
-        self.monitor.shared().set_flying();
-        let mut k: u64 = 0;
-        loop {
-            let tick = pacer.wait();
-            let wake_late_ns = tick.woke_ns.saturating_sub(tick.deadline_ns);
-            if self.shutdown.requested() {
-                return Ok("signal");
-            }
-            let newest = self.drain()?;
-            let now = wire::realtime_ns();
-            // Lost: a state went out that long ago and nothing answered it. Silence while we
-            // sent nothing (this process stalled) is not Betaflight's.
-            let silent = self.pending.oldest().map_or(0, |t| now.saturating_sub(t));
-            match newest {
-                Some(m) => {
-                    if self.lost {
-                        self.lost = false;
-                        self.events.emit(LoopEvent::PeerBack {
-                            peer: "betaflight",
-                            silent_ns: now.saturating_sub(self.lost_since_ns),
-                        });
-                        self.events.emit(LoopEvent::FailsafeLeft {
-                            sim_time: self.plant.time(),
-                            lasted_ns: now.saturating_sub(self.lost_since_ns),
-                        });
-                    }
-                    self.apply(m);
-                }
-                None if !self.lost && silent > timeout => {
-                    self.lost = true;
-                    self.lost_since_ns = now.saturating_sub(silent);
-                    self.lost_at.get_or_insert(self.plant.time());
-                    self.failsafe_entries += 1;
-                    self.events.emit(LoopEvent::PeerLost {
+        self.overruns = turn.overruns.unwrap_or(0);
+        let newest = self.drain()?;
+        let now = wire::realtime_ns();
+        // Lost: a state went out that long ago and nothing answered it. Silence while we
+        // sent nothing (this process stalled) is not Betaflight's.
+        let silent = self.pending.oldest().map_or(0, |t| now.saturating_sub(t));
+        match newest {
+            Some(m) => {
+                if self.lost {
+                    self.lost = false;
+                    self.events.emit(LoopEvent::PeerBack {
                         peer: "betaflight",
-                        silent_ns: silent,
-                        last_step: self.plant.steps(),
+                        silent_ns: now.saturating_sub(self.lost_since_ns),
                     });
-                    self.events.emit(LoopEvent::FailsafeEntered {
+                    self.events.emit(LoopEvent::FailsafeLeft {
                         sim_time: self.plant.time(),
-                        silent_ns: silent,
-                        zero: true,
+                        lasted_ns: now.saturating_sub(self.lost_since_ns),
                     });
-                    // The ESCs get no signal: the motors stop.
-                    let _ = self.plant.set_rotor_command([0.0; 4]);
-                    self.motors_on = false;
                 }
-                None => {}
+                self.apply(m);
             }
-            let setpoint = self.pilot.setpoint();
-            if let Some(rows) = &mut self.rows {
-                let flags = if self.motors_on {
-                    0
-                } else {
-                    hil_link::messages::flags::FAILSAFE
-                };
-                let figures = StepFigures {
-                    wake_late_ns: Some(wake_late_ns),
-                    overruns: Some(self.overruns),
-                    ..StepFigures::default()
-                };
-                rows.note(flags, None, figures);
+            None if !self.lost && silent > timeout => {
+                self.lost = true;
+                self.lost_since_ns = now.saturating_sub(silent);
+                self.lost_at.get_or_insert(self.plant.time());
+                self.failsafe_entries += 1;
+                self.events.emit(LoopEvent::PeerLost {
+                    peer: "betaflight",
+                    silent_ns: silent,
+                    last_step: self.plant.steps(),
+                });
+                self.events.emit(LoopEvent::FailsafeEntered {
+                    sim_time: self.plant.time(),
+                    silent_ns: silent,
+                    zero: true,
+                });
+                // The ESCs get no signal: the motors stop.
+                let _ = self.plant.set_rotor_command([0.0; 4]);
+                self.motors_on = false;
             }
-            if body::record_step(&self.plant, &setpoint, &mut self.stats, self.rows.as_mut()) {
-                return Ok("diverged");
-            }
-            self.figures(alt);
-            self.plant_publish();
-            self.status();
-            if self.lost && self.plant.on_ground() {
-                return Ok("controller-lost");
-            }
-            if k.is_multiple_of(rc_every) {
-                let s = *self.plant.state();
-                let sticks = self.pilot.sticks(self.plant.time(), &s, self.motors_on);
-                self.send_rc(&sticks);
-            }
-            self.send_state()?;
-            if self.plant.steps() >= self.opts.body.timing.steps {
-                return Ok("completed");
-            }
-            self.plant.step();
-            k += 1;
-            pacer.finish_step();
-            self.overruns = pacer.stats().overruns;
+            None => {}
         }
+        let setpoint = self.pilot.setpoint();
+        if let Some(rows) = &mut self.rows {
+            let flags = if self.motors_on {
+                0
+            } else {
+                hil_link::messages::flags::FAILSAFE
+            };
+            let figures = StepFigures {
+                wake_late_ns: turn.late_ns,
+                overruns: Some(self.overruns),
+                ..StepFigures::default()
+            };
+            rows.note(flags, None, figures);
+        }
+        if body::record_step(&self.plant, &setpoint, &mut self.stats, self.rows.as_mut()) {
+            return Ok(Flow::End("diverged"));
+        }
+        self.figures(alt);
+        self.plant_publish();
+        self.status();
+        if self.lost && self.plant.on_ground() {
+            return Ok(Flow::End("controller-lost"));
+        }
+        if self.k.is_multiple_of(rc_every) {
+            let s = *self.plant.state();
+            let sticks = self.pilot.sticks(self.plant.time(), &s, self.motors_on);
+            self.send_rc(&sticks);
+        }
+        self.send_state()?;
+        if self.plant.steps() >= self.opts.body.timing.steps {
+            return Ok(Flow::End("completed"));
+        }
+        self.plant.step();
+        self.k += 1;
+        Ok(Flow::Go)
     }
 
     /// The flight figures of this step.
@@ -584,6 +595,26 @@ impl Fly<'_> {
             commands_applied: self.commands - self.disarmed_commands,
             ..body::status(&self.plant, &self.stats)
         }));
+    }
+}
+
+/// Which part of the run a turn belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// Until Betaflight allows arming.
+    Prepare,
+    Fly,
+}
+
+/// The Betaflight flight's turn: preparing, or flying.
+impl Turns for Fly<'_> {
+    type Error = VehicleError;
+
+    fn turn(&mut self, turn: Turn) -> Result<Flow, VehicleError> {
+        match self.phase {
+            Phase::Prepare => self.prepare(turn),
+            Phase::Fly => self.fly(turn),
+        }
     }
 }
 
