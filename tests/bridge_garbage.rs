@@ -1649,6 +1649,17 @@ fn stranger(to: SocketAddr, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<u6
     })
 }
 
+/// The stranger's flood was one: it sent more than twice the datagrams the peer sent in the
+/// whole flight, measured side by side in the same run. Its own rate is the machine's, not the
+/// rig's (180 000 and more in 10 s on a quiet machine, 46 000 with both cores busy), so it is
+/// not asserted.
+fn assert_flood(sent: u64, peer_sent: u64) {
+    assert!(
+        sent > 2 * peer_sent,
+        "the flood sent {sent}, the peer {peer_sent}: not a flood"
+    );
+}
+
 /// The whole rig in free sync (`hil vehicle` listening, `hil bridge` on `udp://` bound to a
 /// known port, `hil controller`), fl, 12 s; a stranger floods the bridge's port for 10 s.
 #[test]
@@ -1706,7 +1717,7 @@ fn stranger_flooding_the_bridges_udp_port_is_refused_and_the_flight_flies_on() {
     // The bridge's socket is connected to the vehicle: the kernel matches no socket for a
     // stranger's datagram (NoPorts) and answers port-unreachable; nothing reaches the bridge,
     // not one datagram to count.
-    assert!(sent > 100_000, "the flood sent only {sent}");
+    assert_flood(sent, n(&b["states"]));
     assert_eq!(n(&b["foreign_datagrams"]), 0, "{b}");
     // NoPorts is the machine's: other tests add to it; loopback loses none of ours.
     assert!(refused >= sent, "{refused} refused of {sent}");
@@ -1871,7 +1882,7 @@ fn stranger_flooding_a_listening_bridge_is_counted_and_cannot_hold_off_the_state
     // Every datagram that reached the socket was read: the stranger's counted as foreign, the
     // peer's (all valid, all fresh) published. What the kernel dropped from a full queue is the
     // rest, exactly.
-    assert!(sent > 100_000, "the flood sent only {sent}");
+    assert_flood(sent, valid_sent);
     assert_eq!(foreign + states + kernel, sent + valid_sent, "{b}");
     if kernel == 0 {
         assert_eq!(foreign, sent, "{b}");

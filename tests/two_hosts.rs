@@ -318,6 +318,7 @@ mod with_zenoh {
             ev.dump()
         );
         std::thread::sleep(Duration::from_secs(1));
+        let killed_ns = hil_loop::clock::monotonic_ns();
         kill9(&mut ctl);
         assert!(
             ev.wait_for("failsafe_entered", Duration::from_secs(5)),
@@ -333,10 +334,24 @@ mod with_zenoh {
         let pv = json_of(&plant.wait_with_output().unwrap(), "hil plant");
         let _ = ctl.wait_with_output().unwrap();
         let plant = &pv["processes"]["plant"];
-        assert_eq!(plant["failsafe_entries"], 1, "{plant}");
-        assert_eq!(plant["failsafe_exits"], 1, "{plant}");
-        assert_eq!(ev.count("failsafe_left"), 1, "{}", ev.dump());
         assert_eq!(plant["ended"], "completed", "{plant}");
+        // The kill is one failsafe: entered after it, left only once the restarted controller
+        // was found. A host stall longer than the command timeout (100 ms) is another, counted
+        // as such and left as soon as commands flow again; so the kill's is found by the
+        // events' times, and every failsafe entered is left.
+        let named = |e: &str| ev.named(e).into_iter().map(|r| r.t_ns).collect::<Vec<_>>();
+        let (entered, left) = (named("failsafe_entered"), named("failsafe_left"));
+        let found_again = named("peer_restarted")[0];
+        let kills = entered.iter().position(|t| *t >= killed_ns);
+        let kills = kills.unwrap_or_else(|| panic!("no failsafe after the kill: {}", ev.dump()));
+        assert!(
+            left.get(kills).is_some_and(|t| *t >= found_again),
+            "the kill's failsafe was left before the new controller was found: {}",
+            ev.dump()
+        );
+        assert_eq!(plant["failsafe_entries"], entered.len(), "{plant}");
+        assert_eq!(plant["failsafe_exits"], left.len(), "{plant}");
+        assert_eq!(entered.len(), left.len(), "{}", ev.dump());
     }
 
     /// `hil vehicle` and `hil bridge` on one host (MAVLink over UDP between them), the
