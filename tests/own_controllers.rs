@@ -286,3 +286,44 @@ fn signal_int(child: &std::process::Child) {
         libc::kill(child.id() as i32, libc::SIGINT);
     }
 }
+
+/// The nudge (docs/contract.md): a side that spins does not wake its peer with each message,
+/// so beside a peer that sleeps on the event it wakes it once its answer is late. Every pairing
+/// of waits, the C and the Python controller against each plant wait, lockstep, 1 s of flight:
+/// left to the sleeper's fallback wake-up (10 ms), each answer waits about 10 ms; woken, a
+/// sleeper answers in tens of microseconds (a few milliseconds on a loaded machine). So the
+/// median of the plant's State → command latency says which of the two happened.
+#[test]
+fn every_pairing_of_waits_is_woken_by_its_peer_not_left_to_the_fallback() {
+    const FALLBACK_NS: u64 = 10_000_000;
+    let dir = tempfile::tempdir().unwrap();
+    let c = cc_against_ffi(&root().join("examples/c/hover.c"), dir.path());
+    let c = c.display().to_string();
+    let python = python_lqr();
+    let mut left_to_the_fallback = Vec::new();
+    for (who, cmd) in [("c", &c), ("python", &python)] {
+        for ctl in ["sleep", "hybrid", "spin"] {
+            for plant in ["sleep", "hybrid", "spin"] {
+                let d = Domain::new();
+                let line = format!("env HIL_WAIT={ctl} {cmd}");
+                let args = ["--sync", "lockstep", "--wait", plant, "--duration", "1"];
+                let v = run_with(&d, &line, &args);
+                let p = &v["processes"]["plant"];
+                let case = format!("{who} controller {ctl}, plant {plant}");
+                assert_eq!(p["ended"], "completed", "{case}: {v}");
+                assert_eq!(p["wait"], plant, "{case}");
+                // Every control tick of 1 s at 1 kHz answered, the State at t = 0 too.
+                assert_eq!(p["latency_ns"]["count"], 1001, "{case}: {p}");
+                let p50 = p["latency_ns"]["p50"].as_u64().unwrap();
+                eprintln!("{case}: latency p50 {:.1} µs", p50 as f64 / 1e3);
+                if p50 >= FALLBACK_NS / 2 {
+                    left_to_the_fallback.push(format!("{case}: p50 {p50} ns"));
+                }
+            }
+        }
+    }
+    assert!(
+        left_to_the_fallback.is_empty(),
+        "answers waited for the fallback: {left_to_the_fallback:?}"
+    );
+}

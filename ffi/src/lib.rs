@@ -14,6 +14,7 @@ use hil_link::ipc::{DomainGuard, IpcOptions, join_domain};
 use hil_link::link::{IpcLink, Link};
 use hil_link::messages::{RotorCommand, State, flags, new_session};
 use hil_link::topics::{RunId, Topics};
+use hil_link::waiting::NUDGE_AFTER_NS;
 use hil_loop::clock::monotonic_ns;
 
 /// An open controller link. Its fields drop in order: the ports and the node, then the domain
@@ -162,7 +163,11 @@ impl HilLink {
     }
 
     fn wait_state(&mut self, out: &mut State, timeout_ns: u64) -> i32 {
-        let deadline = monotonic_ns().saturating_add(timeout_ns);
+        let start = monotonic_ns();
+        let deadline = start.saturating_add(timeout_ns);
+        // A spinner does not wake the plant with each command; a State that has not come by
+        // then may be waiting for a plant asleep on the last command's event: wake it once.
+        let mut nudge_at = (self.spin && !self.free).then(|| start.saturating_add(NUDGE_AFTER_NS));
         loop {
             let mut got = false;
             loop {
@@ -188,6 +193,12 @@ impl HilLink {
                 return 0;
             }
             if self.spin {
+                if nudge_at.is_some_and(|at| now >= at) {
+                    nudge_at = None;
+                    if let Err(e) = self.link.wake_peer() {
+                        return self.fail(e.to_string());
+                    }
+                }
                 std::hint::spin_loop();
                 continue;
             }

@@ -18,6 +18,9 @@ from .link import Link
 from .messages import END_OF_RUN, INVALID, REQUEST, RotorCommand, State
 
 _CLOCK = time.CLOCK_MONOTONIC
+# How long a spinning wait goes without the State before it wakes the plant once (ns): the
+# contract's nudge (docs/contract.md), as hil_link::waiting::NUDGE_AFTER_NS.
+NUDGE_AFTER_NS = 50_000
 
 
 def now_ns() -> int:
@@ -237,6 +240,9 @@ class _Loop:
         polls = 0
         wait = self.s.wait
         listener = self.link.listener
+        # A spinner does not wake the plant with each command; if no State has come 50 µs on,
+        # the plant may be asleep on the last one's event: wake it once (the contract's nudge).
+        nudge_at = start + NUDGE_AFTER_NS if wait == "spin" and self.s.sync != "free" else None
         while True:
             if self.take():
                 return True
@@ -246,6 +252,9 @@ class _Loop:
             t = now_ns()
             if t >= deadline or self.stop:
                 return False
+            if nudge_at is not None and t >= nudge_at:
+                self.link.notifier.notify()
+                nudge_at = None
             if wait == "sleep" or (wait == "hybrid" and t - start >= 50_000):
                 left = min(deadline - t, 10_000_000)
                 listener.timed_wait(_duration(left))

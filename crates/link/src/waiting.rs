@@ -17,6 +17,12 @@ use hil_loop::shutdown::Shutdown;
 /// How long `hybrid` polls before it sleeps on the event: about one round trip of the peer's
 /// answer, so an answer that comes at once is taken without a wake-up.
 pub const HYBRID_POLL_NS: u64 = 50_000;
+/// How long `spin` polls before it wakes the peer once: a spinner does not wake its peer with
+/// each message (a spinning peer does not need it, and it costs a syscall), so a peer that
+/// sleeps on the event instead would hear of the message only on its own fallback (10 ms, 1000
+/// times a spinning pair's round trip). An answer that has not come by then is taken as one
+/// from a sleeping peer, and the peer is woken; a spinning peer has answered long before.
+pub const NUDGE_AFTER_NS: u64 = HYBRID_POLL_NS;
 /// Polls between two clock reads while spinning.
 const SPIN_POLLS_PER_CLOCK: u32 = 32;
 /// The longest single sleep, so that the shutdown flag is seen promptly.
@@ -153,13 +159,15 @@ where
         sleep_until_ns(wake.min(now + MAX_SLEEP.as_nanos() as u64));
         now = monotonic_ns();
     }
-    // Polled from there until `margin_ns` after it is due, as `spin` waits.
+    // Polled from there until `margin_ns` after it is due, as `spin` waits; the peer is not
+    // waiting for us then (it publishes on its own clock): no nudge.
     let spin_until = due.saturating_add(margin_ns).min(deadline);
-    let polled = wait_for(
+    let polled = wait_nudging(
         link,
         WaitStrategy::Spin,
         spin_until.saturating_sub(now),
         shutdown,
+        false,
         &mut wanted,
     )?;
     if !matches!(polled, Waited::TimedOut) {
@@ -171,13 +179,39 @@ where
 }
 
 /// Takes messages from `link` until `wanted` says one is the awaited one (every message is
-/// shown to it, so it can count or refuse the others), for at most `timeout_ns`.
+/// shown to it, so it can count or refuse the others), for at most `timeout_ns`. A `spin` wait
+/// wakes the peer once after [`NUDGE_AFTER_NS`] without the awaited message: the peer may be
+/// asleep on the event of our last message.
 #[inline]
 pub fn wait_for<O, T, L, F>(
     link: &L,
     wait: WaitStrategy,
     timeout_ns: u64,
     shutdown: &Shutdown,
+    wanted: F,
+) -> Result<Waited<T>, LinkError>
+where
+    L: Link<O, T>,
+    F: FnMut(&T) -> bool,
+{
+    wait_nudging(
+        link,
+        wait,
+        timeout_ns,
+        shutdown,
+        wait == WaitStrategy::Spin,
+        wanted,
+    )
+}
+
+/// [`wait_for`], nudging the peer or not.
+#[inline]
+fn wait_nudging<O, T, L, F>(
+    link: &L,
+    wait: WaitStrategy,
+    timeout_ns: u64,
+    shutdown: &Shutdown,
+    nudge: bool,
     mut wanted: F,
 ) -> Result<Waited<T>, LinkError>
 where
@@ -187,6 +221,7 @@ where
     let start = monotonic_ns();
     let deadline = start.saturating_add(timeout_ns);
     let mut polls = 0u32;
+    let mut nudge_at = nudge.then(|| start.saturating_add(NUDGE_AFTER_NS));
     loop {
         while let Some(msg) = link.receive()? {
             if wanted(&msg) {
@@ -207,6 +242,10 @@ where
         if shutdown.requested() {
             return Ok(Waited::Interrupted);
         }
+        if nudge_at.is_some_and(|at| now >= at) {
+            link.wake_peer()?;
+            nudge_at = None;
+        }
         let sleep = match wait {
             WaitStrategy::Spin => false,
             WaitStrategy::Hybrid => now - start >= HYBRID_POLL_NS,
@@ -224,8 +263,104 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::cell::Cell;
 
     const T: u64 = 1_000_000;
+
+    /// A peer whose answer (the number 7) is there from `answers_at_ns` on (never: `u64::MAX`);
+    /// it counts the times it was woken.
+    struct Peer {
+        answers_at_ns: u64,
+        woken: Cell<u32>,
+    }
+
+    impl Peer {
+        fn answering_after(delay_ns: u64) -> Self {
+            Self {
+                answers_at_ns: monotonic_ns().saturating_add(delay_ns),
+                woken: Cell::new(0),
+            }
+        }
+    }
+
+    impl Link<u32, u32> for Peer {
+        fn send(&self, _: u32) -> Result<(), LinkError> {
+            Ok(())
+        }
+        fn wake_peer(&self) -> Result<(), LinkError> {
+            self.woken.set(self.woken.get() + 1);
+            Ok(())
+        }
+        fn receive(&self) -> Result<Option<u32>, LinkError> {
+            Ok((monotonic_ns() >= self.answers_at_ns).then_some(7))
+        }
+        fn wait(&self, timeout: Duration) -> Result<bool, LinkError> {
+            std::thread::sleep(timeout.min(Duration::from_micros(100)));
+            Ok(false)
+        }
+        fn peer_present(&self) -> bool {
+            true
+        }
+        fn transport(&self) -> &'static str {
+            "test"
+        }
+    }
+
+    #[test]
+    fn a_spinning_wait_wakes_a_silent_peer_once() {
+        let peer = Peer::answering_after(u64::MAX);
+        let got = wait_for(
+            &peer,
+            WaitStrategy::Spin,
+            2 * T,
+            &Shutdown::manual(),
+            |_| true,
+        );
+        assert_eq!(got.unwrap(), Waited::TimedOut);
+        assert_eq!(peer.woken.get(), 1);
+    }
+
+    #[test]
+    fn a_spinning_wait_answered_at_once_wakes_nobody() {
+        let peer = Peer::answering_after(0);
+        let got = wait_for(
+            &peer,
+            WaitStrategy::Spin,
+            2 * T,
+            &Shutdown::manual(),
+            |_| true,
+        );
+        assert_eq!(got.unwrap(), Waited::Got(7));
+        assert_eq!(peer.woken.get(), 0);
+    }
+
+    #[test]
+    fn a_sleeping_wait_never_nudges_its_peer() {
+        for wait in [WaitStrategy::Sleep, WaitStrategy::Hybrid] {
+            let peer = Peer::answering_after(u64::MAX);
+            let got = wait_for(&peer, wait, T, &Shutdown::manual(), |_| true);
+            assert_eq!(got.unwrap(), Waited::TimedOut);
+            assert_eq!(peer.woken.get(), 0, "{wait}");
+        }
+    }
+
+    #[test]
+    fn a_hybrid_wait_polling_around_a_due_message_does_not_nudge() {
+        // The peer publishes on its own clock: polling for it wakes nobody.
+        let peer = Peer::answering_after(u64::MAX);
+        let due = monotonic_ns() + 200_000;
+        let got = wait_for_due(
+            &peer,
+            WaitStrategy::Hybrid,
+            Some(due),
+            150_000,
+            T,
+            &Shutdown::manual(),
+            |_| true,
+        );
+        assert_eq!(got.unwrap(), Waited::TimedOut);
+        assert_eq!(peer.woken.get(), 0);
+    }
 
     #[test]
     fn the_schedule_takes_the_phase_of_the_earliest_message_on_the_grid() {
