@@ -42,6 +42,7 @@ if ((${#tests[@]} == 0)); then
         bridge_garbage::stranger_flooding_a_listening_bridge_is_counted_and_cannot_hold_off_the_state_timeout
         two_hosts::with_zenoh::a_restarted_controller_is_found_again_over_zenoh
         late_and_lost::
+        own_controllers::every_pairing_of_waits_is_woken_by_its_peer_not_left_to_the_fallback
     )
 fi
 
