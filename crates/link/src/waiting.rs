@@ -307,31 +307,19 @@ mod tests {
     }
 
     #[test]
-    fn a_spinning_wait_wakes_a_silent_peer_once() {
-        let peer = Peer::answering_after(u64::MAX);
-        let got = wait_for(
-            &peer,
-            WaitStrategy::Spin,
-            2 * T,
-            &Shutdown::manual(),
-            |_| true,
-        );
-        assert_eq!(got.unwrap(), Waited::TimedOut);
-        assert_eq!(peer.woken.get(), 1);
-    }
-
-    #[test]
-    fn a_spinning_wait_answered_at_once_wakes_nobody() {
-        let peer = Peer::answering_after(0);
-        let got = wait_for(
-            &peer,
-            WaitStrategy::Spin,
-            2 * T,
-            &Shutdown::manual(),
-            |_| true,
-        );
-        assert_eq!(got.unwrap(), Waited::Got(7));
-        assert_eq!(peer.woken.get(), 0);
+    fn a_spinning_wait_wakes_a_silent_peer_once_and_a_prompt_one_never() {
+        for (answers_after, got, woken) in [(u64::MAX, Waited::TimedOut, 1), (0, Waited::Got(7), 0)]
+        {
+            let peer = Peer::answering_after(answers_after);
+            let shutdown = Shutdown::manual();
+            let waited = wait_for(&peer, WaitStrategy::Spin, 2 * T, &shutdown, |_| true);
+            assert_eq!(waited.unwrap(), got);
+            assert_eq!(
+                peer.woken.get(),
+                woken,
+                "answering after {answers_after} ns"
+            );
+        }
     }
 
     #[test]
