@@ -134,9 +134,9 @@ struct Fly<'a> {
     failsafe_entries: u64,
     status: StatusTimer,
     overruns: u64,
-    /// Preparing: since when RC has gone out and the arming-disable flags have been clear, and
-    /// the moment Betaflight was ready (t = 0). Flying: the plant steps so far.
-    phase: Phase,
+    /// Preparing: since when RC has gone out and the arming-disable flags have been clear.
+    /// The moment Betaflight was ready (t = 0): until then the turns prepare, from then on they
+    /// fly. Flying: the plant steps so far.
     rc_since: Option<u64>,
     clear_since: Option<u64>,
     ready_ns: Option<u64>,
@@ -231,7 +231,6 @@ pub fn run(
         failsafe_entries: 0,
         status: StatusTimer::default(),
         overruns: 0,
-        phase: Phase::Prepare,
         rc_since: None,
         clear_since: None,
         ready_ns: None,
@@ -385,7 +384,6 @@ impl Fly<'_> {
             return Ok(("signal", monotonic_ns()));
         };
         pacer.reset_stats();
-        self.phase = Phase::Fly;
         self.monitor.shared().set_flying();
         let how = drive(self, Some(pacer), shutdown)?.how;
         Ok((how, ready_ns))
@@ -598,22 +596,14 @@ impl Fly<'_> {
     }
 }
 
-/// Which part of the run a turn belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Phase {
-    /// Until Betaflight allows arming.
-    Prepare,
-    Fly,
-}
-
-/// The Betaflight flight's turn: preparing, or flying.
+/// The Betaflight flight's turn: preparing until Betaflight was ready, then flying.
 impl Turns for Fly<'_> {
     type Error = VehicleError;
 
     fn turn(&mut self, turn: Turn) -> Result<Flow, VehicleError> {
-        match self.phase {
-            Phase::Prepare => self.prepare(turn),
-            Phase::Fly => self.fly(turn),
+        match self.ready_ns {
+            None => self.prepare(turn),
+            Some(_) => self.fly(turn),
         }
     }
 }
