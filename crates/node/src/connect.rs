@@ -26,12 +26,15 @@ use std::fmt::Debug;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
-use hil_link::ipc::{IpcError, IpcOptions, join_domain};
-use hil_link::link::{IpcLink, Link, LinkError, SocketLink, Transport, Wire};
+use hil_link::ipc::{IpcOptions, join_domain};
+#[cfg(not(feature = "zenoh"))]
+use hil_link::link::LinkError;
+use hil_link::link::{IpcLink, Link, SocketLink, Transport, Wire};
 use hil_link::messages::{RotorCommand, State};
 use hil_link::topics::Topics;
 use iceoryx2::prelude::ZeroCopySend;
-use thiserror::Error;
+
+use crate::error::NodeError;
 
 /// A message one side of the rig sends or takes: on every transport.
 pub trait Message: Debug + ZeroCopySend + Copy + Wire + Send + 'static {}
@@ -87,18 +90,9 @@ pub trait OnLink<Out, In> {
     fn on<L: Link<Out, In>>(self, link: L) -> Self::Output;
 }
 
-/// Why the link could not be opened.
-#[derive(Debug, Error)]
-pub enum ConnectError {
-    #[error(transparent)]
-    Ipc(#[from] IpcError),
-    #[error(transparent)]
-    Link(#[from] LinkError),
-}
-
 /// Opens `role`'s link on `transport` as side `S` of the run `topics` and runs `body` on it.
 /// `lossless` (lockstep): Zenoh waits for a message that cannot leave at once rather than drop
-/// it, since lockstep has one message in flight.
+/// it, since lockstep has one message in flight. Fails with the link's own error (IPC or link).
 pub fn connect<S: Side, B: OnLink<S::Out, S::In>>(
     role: &str,
     transport: &Transport,
@@ -106,7 +100,7 @@ pub fn connect<S: Side, B: OnLink<S::Out, S::In>>(
     ipc: &IpcOptions,
     lossless: bool,
     body: B,
-) -> Result<B::Output, ConnectError> {
+) -> Result<B::Output, NodeError> {
     let ((out, out_event), (inbox, in_event)) = S::services(topics);
     match transport {
         Transport::Iceoryx2 => {

@@ -39,8 +39,6 @@ pub mod sources {
 }
 use sources::*;
 
-use crate::connect::ConnectError;
-
 /// What may fail in any node, whatever it steps.
 #[derive(Debug, Error)]
 pub enum NodeError {
@@ -54,15 +52,6 @@ pub enum NodeError {
     Pacer(#[from] PacerError),
     #[error(transparent)]
     Log(#[from] RunLogError),
-}
-
-impl From<ConnectError> for NodeError {
-    fn from(e: ConnectError) -> Self {
-        match e {
-            ConnectError::Ipc(e) => Self::Ipc(e),
-            ConnectError::Link(e) => Self::Link(e),
-        }
-    }
 }
 
 impl ContractBreach for NodeError {
@@ -87,8 +76,7 @@ macro_rules! node_error {
             $crate::error::sources::LinkError,
             $crate::error::sources::RtError,
             $crate::error::sources::PacerError,
-            $crate::error::sources::RunLogError,
-            $crate::connect::ConnectError
+            $crate::error::sources::RunLogError
         );
         impl $crate::error::sources::ContractBreach for $error {
             fn breaks_contract(&self) -> bool {

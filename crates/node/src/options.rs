@@ -12,7 +12,8 @@ use hil_loop::sync::SyncMode;
 use hil_record::log_writer::LogOptions;
 use hil_record::recording::Recording;
 
-use crate::connect::{ConnectError, OnLink, Side, connect};
+use crate::connect::{OnLink, Side, connect};
+use crate::error::NodeError;
 
 /// The options every node shares; each node's own options hold one beside what only it needs.
 #[derive(Debug, Clone)]
@@ -42,7 +43,7 @@ impl NodeOptions {
         &self,
         role: &str,
         body: B,
-    ) -> Result<B::Output, ConnectError> {
+    ) -> Result<B::Output, NodeError> {
         connect::<S, B>(
             role,
             &self.transport,
