@@ -34,6 +34,8 @@ done
 if ((${#tests[@]} == 0)); then
     tests=(
         bridge::the_full_rig_in_lockstep_over_mavlink_flies_the_paper_for_lqr_and_fl
+        bridge::a_bridge_waiting_for_its_controller_reads_its_wire_and_counts_what_came
+        bridge::a_paused_vehicle_makes_the_state_invalid_and_the_motors_off_and_a_resumed_one_flies_on
         clean::clean_during_a_live_run_removes_nothing_of_it_and_the_run_flies_on
         faults_stall_rogue::a_stopped_plant_is_reported_lost_then_back_and_its_loop_skips_the_stall_without_a_burst
         betaflight::disarming_stops_the_motors_and_the_body_falls_to_the_ground
