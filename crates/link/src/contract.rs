@@ -22,6 +22,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use serde::Serialize;
 
 use crate::messages::{RotorCommand, State, flags};
+use crate::signals::{MAX_SIGNALS, Signals};
 use crate::topics::Topics;
 
 /// The version of both messages' layout: the `/v1` of their type names, and the version a Zenoh
@@ -89,6 +90,11 @@ pub struct ContractTopics {
     pub state_event: String,
     pub rotor_cmd: String,
     pub rotor_cmd_event: String,
+    /// A model's run (docs/fmu.md): its outputs and its inputs, both Signals.
+    pub signals: String,
+    pub signals_event: String,
+    pub inputs: String,
+    pub inputs_event: String,
 }
 
 /// The settings of a publish-subscribe service; a peer that creates it first must create it
@@ -120,6 +126,10 @@ pub struct Services {
     pub rotor_cmd: PubSubSettings,
     pub state_event: EventSettings,
     pub rotor_cmd_event: EventSettings,
+    pub signals: PubSubSettings,
+    pub inputs: PubSubSettings,
+    pub signals_event: EventSettings,
+    pub inputs_event: EventSettings,
 }
 
 /// Where the run lives.
@@ -142,11 +152,13 @@ pub struct Contract {
     pub services: Services,
 }
 
-/// The settings of the publish-subscribe service `topic`: the State keeps its last sample for a
-/// reader that joins (history 1); a command has no history, an old one answers nothing.
+/// The settings of the publish-subscribe service `topic`: the State (a model's Signals) keeps its
+/// last sample for a reader that joins (history 1); a command (a model's inputs) has no
+/// history, an old one answers nothing.
 pub fn pub_sub_settings(topic: &str) -> PubSubSettings {
+    let measured = topic.ends_with("/state") || topic.ends_with("/signals");
     PubSubSettings {
-        history_size: if topic.ends_with("/state") { 1 } else { 0 },
+        history_size: if measured { 1 } else { 0 },
         subscriber_max_buffer_size: BUFFER,
         subscriber_max_borrowed_samples: MAX_BORROWED,
         max_publishers: MAX_PUBLISHERS,
@@ -222,6 +234,31 @@ pub fn rotor_command_message() -> Message {
     }
 }
 
+/// The Signals' layout: a model's outputs or inputs, named by the run (docs/fmu.md).
+pub fn signals_message() -> Message {
+    Message {
+        // Safety: as above.
+        type_name: unsafe { <Signals as ZeroCopySend>::type_name() },
+        size: size_of::<Signals>(),
+        align: align_of::<Signals>(),
+        fields: vec![
+            field!(Signals, seq, "u64", 1, "1"),
+            field!(Signals, session, "u64", 1, "1"),
+            field!(Signals, step, "u64", 1, "1"),
+            field!(Signals, sim_time, "f64", 1, "s"),
+            field!(Signals, publish_ns, "u64", 1, "ns"),
+            field!(Signals, flags, "u32", 1, "bits"),
+            field!(Signals, count, "u32", 1, "1"),
+            field!(Signals, layout, "u64", 1, "FNV-1a 64"),
+            field!(Signals, answer_seq, "u64", 1, "1"),
+            field!(Signals, answer_session, "u64", 1, "1"),
+            field!(Signals, answer_publish_ns, "u64", 1, "ns"),
+            field!(Signals, compute_ns, "u64", 1, "ns"),
+            field!(Signals, values, "f64", MAX_SIGNALS, "the run's names"),
+        ],
+    }
+}
+
 /// The flags by name.
 pub fn flag_table() -> BTreeMap<&'static str, u32> {
     BTreeMap::from([
@@ -245,6 +282,10 @@ impl Contract {
             state_event: topics.state_event(),
             rotor_cmd: topics.rotor_cmd(),
             rotor_cmd_event: topics.rotor_cmd_event(),
+            signals: topics.signals(),
+            signals_event: topics.signals_event(),
+            inputs: topics.inputs(),
+            inputs_event: topics.inputs_event(),
         };
         Self {
             iceoryx2: iceoryx2_version(),
@@ -256,6 +297,7 @@ impl Contract {
             messages: BTreeMap::from([
                 ("State", state_message()),
                 ("RotorCommand", rotor_command_message()),
+                ("Signals", signals_message()),
             ]),
             flags: flag_table(),
             services: Services {
@@ -263,6 +305,10 @@ impl Contract {
                 rotor_cmd: pub_sub_settings(&t.rotor_cmd),
                 state_event: event_settings(),
                 rotor_cmd_event: event_settings(),
+                signals: pub_sub_settings(&t.signals),
+                inputs: pub_sub_settings(&t.inputs),
+                signals_event: event_settings(),
+                inputs_event: event_settings(),
             },
             topics: t,
         }
@@ -324,6 +370,8 @@ mod tests {
     fn the_contract_s_fields_cover_each_message_exactly_with_no_padding() {
         assert_tiles(&state_message());
         assert_tiles(&rotor_command_message());
+        assert_tiles(&signals_message());
+        assert_eq!(signals_message().size, 472);
         assert_eq!(state_message().size, 176);
         assert_eq!(rotor_command_message().size, 104);
     }

@@ -637,6 +637,15 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
     /// nothing, not an error: the caller looks at the messages and the clock again.
     #[inline]
     pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        // iceoryx2 hands the timeout to SO_RCVTIMEO in whole microseconds, where 0 means "block
+        // for ever": under 1 µs it would sleep until the next notification, for ever if the
+        // writer is gone (seen: a controller waiting 17 min on a dead plant). Look, don't sleep.
+        if timeout < Duration::from_micros(1) {
+            return match hil_loop::alloc_count::in_ipc(|| self.listener.try_wait(|_| {})) {
+                Ok(n) => Ok(n > 0),
+                Err(e) => Err(self.io("event try_wait", e)),
+            };
+        }
         match hil_loop::alloc_count::in_ipc(|| self.listener.timed_wait(|_| {}, timeout)) {
             Ok(n) => Ok(n > 0),
             Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(false),
@@ -788,5 +797,28 @@ pub fn leave_domain(config: &Config) {
                 return;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::messages::State;
+
+    #[test]
+    fn a_wait_shorter_than_a_microsecond_looks_and_returns_instead_of_sleeping_for_ever() {
+        let root = tempfile::tempdir().unwrap();
+        let ipc = IpcOptions {
+            prefix: format!("hilu{}_", std::process::id()),
+            root: Some(format!("{}/", root.path().display())),
+        };
+        let (_guard, node) = join_domain("test", "wait", &ipc).unwrap();
+        let inbox: Inbox<State> =
+            Inbox::open(&node, "hil/wait/state", "hil/wait/state/event").unwrap();
+        // No writer will ever notify: a wait that slept until a notification would never end.
+        for ns in [0, 1, 999] {
+            assert!(!inbox.wait(Duration::from_nanos(ns)).unwrap(), "{ns} ns");
+        }
+        assert!(!inbox.wait(Duration::from_micros(50)).unwrap());
     }
 }

@@ -25,6 +25,7 @@ pub mod contract;
 pub mod ipc;
 pub mod link;
 pub mod messages;
+pub mod signals;
 pub mod state;
 #[cfg(test)]
 mod test_support;

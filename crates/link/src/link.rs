@@ -186,6 +186,7 @@ pub trait Wire: Copy + Sized {
 
 impl Wire for State {}
 impl Wire for RotorCommand {}
+impl Wire for crate::signals::Signals {}
 
 /// The framework's link: iceoryx2 publish-subscribe plus the paired events.
 pub struct IpcLink<
@@ -295,8 +296,11 @@ const MAX_DATAGRAM: usize = 512;
 /// What a socket link sends while it looks for its peer: a length no message has, so the
 /// peer's `receive()` skips it like any datagram that is not a message.
 const PROBE: &[u8] = b"hil?";
-const _: () =
-    assert!(PROBE.len() != size_of::<State>() && PROBE.len() != size_of::<RotorCommand>());
+const _: () = assert!(
+    PROBE.len() != size_of::<State>()
+        && PROBE.len() != size_of::<RotorCommand>()
+        && PROBE.len() != size_of::<crate::signals::Signals>()
+);
 
 impl<Out: Wire, In: Wire> SocketLink<Out, In> {
     /// UDP on `local`, sending to and accepting only from `peer`.

@@ -89,6 +89,14 @@ pub enum BadSample {
     /// Not a frame of this contract: another header, version or size (the Zenoh link).
     #[error("not a frame of this contract (magic, version or size)")]
     NotAFrame,
+    /// Signals: the value at this index is not finite.
+    #[error("the signal at index {0} is not finite")]
+    SignalNotFinite(u32),
+    /// Signals of another model's names (their layout hash differs).
+    #[error("Signals of other names (their layout hash is not this run's)")]
+    WrongLayout,
+    #[error("Signals with {got} values where this run has {want}")]
+    WrongCount { got: u32, want: u32 },
 }
 
 /// Beyond these a state is not a quadrotor any more (the same limits as a diverged flight).

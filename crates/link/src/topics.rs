@@ -67,6 +67,20 @@ impl Topics {
     pub fn rotor_cmd_event(&self) -> String {
         format!("hil/{}/rotor_cmd/event", self.run_id)
     }
+    /// `hil/<run-id>/signals`: a model's outputs (Signals), every plant step.
+    pub fn signals(&self) -> String {
+        format!("hil/{}/signals", self.run_id)
+    }
+    pub fn signals_event(&self) -> String {
+        format!("hil/{}/signals/event", self.run_id)
+    }
+    /// `hil/<run-id>/inputs`: a model's inputs (Signals), answering.
+    pub fn inputs(&self) -> String {
+        format!("hil/{}/inputs", self.run_id)
+    }
+    pub fn inputs_event(&self) -> String {
+        format!("hil/{}/inputs/event", self.run_id)
+    }
 }
 
 #[cfg(test)]

@@ -1,5 +1,6 @@
 //! References: the paper's waypoints as quintic (minimum-jerk) segments or as steps, or a user's
-//! waypoint file, with analytic velocity, acceleration and jerk.
+//! waypoint file, with analytic velocity, acceleration and jerk; and a table of signals over
+//! time ([`table`]), the inputs of a model run open loop.
 //!
 //! Owns: what a vehicle is asked to fly, as arithmetic of time. Imports no crate of the rig, so
 //! the laws, the plant's start point and the record of a flight all read the same reference.
@@ -16,6 +17,8 @@
 use std::path::{Path, PathBuf};
 
 use thiserror::Error;
+
+pub mod table;
 
 /// Longest waypoint file accepted, so that a file cannot make us allocate without bound.
 pub const MAX_WAYPOINTS: usize = 1_000_000;
