@@ -18,7 +18,6 @@ use hil_link::link::Link;
 use hil_link::messages::{RotorCommand, State as StateMsg, flags, new_session};
 use hil_link::waiting::{Schedule, Waited, wait_for_due};
 use hil_loop::clock::monotonic_ns;
-use hil_loop::freshness::Freshness;
 use hil_loop::histogram::LatencyHistogram;
 use hil_loop::pacer::DEFAULT_SPIN_MARGIN_NS;
 use hil_loop::pacer::{Pacer, PacerConfig, WaitStrategy};
@@ -40,6 +39,7 @@ use hil_node::figures::{LoopEnd, LoopMeter, LoopTimes};
 use hil_node::options::NodeOptions;
 use hil_node::peer::{PeerBook, PeerWait, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
+use hil_node::silence::Silence;
 use hil_node::status::StatusTimer;
 
 use crate::Controller;
@@ -124,13 +124,8 @@ struct Loop<'a, C: Controller, L: Link<RotorCommand, StateMsg>> {
     times: LoopTimes,
     last_answer_ns: Option<u64>,
     last_sim_time: f64,
-    /// Fresh States: late ticks, gaps, and when the last one was read.
-    states: Freshness,
-    /// When the loop started waiting for States (the peer timeout before the first one).
-    waiting_since_ns: u64,
-    last_step: u64,
-    lost: bool,
-    lost_count: u64,
+    /// The plant's samples and silences.
+    watch: Silence,
     status: StatusTimer,
     /// Lockstep and triggered: when the next asking State is due (on the plant's grid), and in
     /// how many plant ticks from the last State.
@@ -199,11 +194,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         times: LoopTimes::default(),
         last_answer_ns: None,
         last_sim_time: f64::NAN,
-        states: Freshness::new(),
-        waiting_since_ns: 0,
-        last_step: 0,
-        lost: false,
-        lost_count: 0,
+        watch: Silence::default(),
         status: StatusTimer::default(),
         schedule: Schedule::new(opts.timing.period_ns()),
         next_request: None,
@@ -222,7 +213,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
     let paced = opts.node.sync == SyncMode::Free;
     let meter = LoopMeter::start();
     let ended = if waited {
-        lp.waiting_since_ns = monotonic_ns();
+        lp.watch.start(monotonic_ns());
         drive(&mut lp, paced.then_some(&mut pacer), shutdown)?
     } else {
         Ended::before_loop("signal")
@@ -236,7 +227,7 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
         pacer: pacer.stats(),
         paced,
         times: &lp.times,
-        peer: &lp.states,
+        peer: &lp.watch.samples,
         lost_timeout: opts.state_timeout,
         rejected: lp.peer.rejected(&lp.link),
         dropped: lp.peer.dropped(),
@@ -249,8 +240,8 @@ fn run_on<C: Controller, L: Link<RotorCommand, StateMsg>>(
     .figures();
     process.compute_ns = Some(lp.compute.summary());
     process.stale_states = Some(lp.peer.stale());
-    process.late_states = Some(lp.states.late());
-    process.peer_lost = Some(lp.lost_count);
+    process.late_states = Some(lp.watch.samples.late());
+    process.peer_lost = Some(lp.watch.lost_count());
     let last_sim_time = lp.last_sim_time;
     drop(lp);
     drop(grant);
@@ -310,7 +301,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
                 latency_ns: Some(read_ns.saturating_sub(s.publish_ns)),
                 compute_ns: Some(compute_ns),
                 overruns: None,
-                late: self.states.late(),
+                late: self.watch.samples.late(),
             };
             rows.note(s.flags, Some(s.omega), figures);
         }
@@ -361,43 +352,25 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
     /// A fresh State from the plant, read at `now`.
     #[inline]
     fn heard_from_plant(&mut self, s: &StateMsg, now: u64) {
-        if self.lost {
-            self.events.emit(LoopEvent::PeerBack {
-                peer: "plant",
-                silent_ns: self.states.gap(now),
-            });
-            self.lost = false;
-        }
-        self.states.fresh(now);
-        self.last_step = s.step;
+        self.watch.heard(now, s.step, "plant", &mut self.events);
     }
 
     /// Silence from the plant: lost past `state_timeout` (once it has sent a State), an error
     /// past `peer_timeout`.
     #[inline]
     fn check_silence(&mut self, now: u64) -> Result<(), ControllerNodeError> {
-        let silent = if self.states.started() {
-            self.states.gap(now)
-        } else {
-            now.saturating_sub(self.waiting_since_ns)
-        };
-        if silent > self.opts.node.peer_timeout.as_nanos() as u64 {
-            return Err(ControllerNodeError::PlantLost {
-                silent_s: silent as f64 / 1e9,
-                last_step: self.last_step,
-            });
-        }
-        if self.states.started() && !self.lost && silent > self.opts.state_timeout.as_nanos() as u64
-        {
-            self.lost = true;
-            self.lost_count += 1;
-            self.events.emit(LoopEvent::PeerLost {
-                peer: "plant",
-                silent_ns: silent,
-                last_step: self.last_step,
-            });
-        }
-        Ok(())
+        self.watch
+            .check(
+                now,
+                self.opts.node.peer_timeout.as_nanos() as u64,
+                self.opts.state_timeout.as_nanos() as u64,
+                "plant",
+                &mut self.events,
+            )
+            .map_err(|t| ControllerNodeError::PlantLost {
+                silent_s: t.silent_ns as f64 / 1e9,
+                last_step: t.last_step,
+            })
     }
 
     /// Every 100 ms ([`StatusTimer`]): the loop's figures so far, for whoever watches the events.
@@ -412,12 +385,12 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             sim_time: self.last_sim_time,
             steps: self.seq,
             overruns,
-            late: self.states.late(),
-            longest_gap_ns: self.states.longest_gap(now),
+            late: self.watch.samples.late(),
+            longest_gap_ns: self.watch.samples.longest_gap(now),
             stale: self.peer.stale(),
             rejected: self.peer.rejected(&self.link),
-            failsafe: self.lost,
-            failsafe_entries: self.lost_count,
+            failsafe: self.watch.lost(),
+            failsafe_entries: self.watch.lost_count(),
             commands_applied: 0,
             position_error_m: None,
             z_m: None,
@@ -490,7 +463,7 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
                     if monotonic_ns().saturating_sub(skipped.publish_ns) > window {
                         self.too_old();
                     } else if skipped.flags & flags::REQUEST != 0 {
-                        self.states.late_tick();
+                        self.watch.samples.late_tick();
                     }
                 }
             }
@@ -560,8 +533,8 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
             }
         } else {
             // No new State this tick: the plant holds the last command.
-            if self.states.started() {
-                self.states.late_tick();
+            if self.watch.samples.started() {
+                self.watch.samples.late_tick();
             }
             self.check_silence(now)?;
         }

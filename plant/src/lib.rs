@@ -25,9 +25,11 @@ pub mod disturbance;
 pub mod gust;
 pub mod mixer;
 pub mod model;
+pub mod model_node;
 pub mod node;
 pub mod params;
 pub mod plant;
+pub mod quadrotor_model;
 pub mod sensor;
 
 /// The state layout is shared with every process, so it lives with the messages in `hil-link`.

@@ -36,6 +36,7 @@ use thiserror::Error;
 use hil_node::connect::{BodySide, OnLink};
 use hil_node::drive::{Ended, Flow, Turn, Turns, drive};
 use hil_node::error::NodeError;
+use hil_node::failsafe::Failsafe;
 use hil_node::figures::{LoopEnd, LoopMeter, LoopTimes};
 use hil_node::options::NodeOptions;
 use hil_node::peer::{PeerBook, PeerWait, Seen, wait_for_peer};
@@ -136,9 +137,6 @@ const ARMING_REPUBLISH: Duration = Duration::from_millis(10);
 struct Counters {
     /// The controller's commands: their sequence, those refused.
     peer: PeerBook,
-    failsafe_entries: u64,
-    failsafe_exits: u64,
-    longest_failsafe_ns: u64,
     /// Fresh commands applied to the body.
     applied: u64,
 }
@@ -200,7 +198,7 @@ struct Loop<'a, L: Link<StateMsg, RotorCommand>> {
     /// Free, triggered: the State the last command applied answered, since when the plant is
     /// in failsafe, and whether a fresh command came since the last control tick.
     last_applied_state: u64,
-    failsafe_since: Option<u64>,
+    failsafe: Failsafe,
     fresh_since_tick: bool,
     status: StatusTimer,
     /// For the recording: how late this tick woke, the pacer's overruns so far, and the latency
@@ -290,7 +288,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
         last_start: None,
         commands: Freshness::new(),
         last_applied_state: 0,
-        failsafe_since: None,
+        failsafe: Failsafe::default(),
         fresh_since_tick: true,
         status: StatusTimer::default(),
         tick_late_ns: None,
@@ -316,9 +314,7 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
             opts.body.timing.duration_s
         );
         let ended = drive(&mut lp, paced.then_some(&mut pacer), shutdown)?;
-        if let Some(since) = lp.failsafe_since {
-            lp.c.longest_failsafe_ns = lp.c.longest_failsafe_ns.max(monotonic_ns() - since);
-        }
+        lp.failsafe.finish(monotonic_ns());
         ended
     } else {
         Ended::before_loop("signal")
@@ -352,9 +348,9 @@ fn run_on<L: Link<StateMsg, RotorCommand>>(
     process.controller_compute_ns = Some(lp.controller_compute.summary());
     process.stale_commands = Some(lp.c.peer.stale());
     process.late_commands = Some(lp.commands.late());
-    process.failsafe_entries = Some(lp.c.failsafe_entries);
-    process.failsafe_exits = Some(lp.c.failsafe_exits);
-    process.longest_failsafe_ns = Some(lp.c.longest_failsafe_ns);
+    process.failsafe_entries = Some(lp.failsafe.entries());
+    process.failsafe_exits = Some(lp.failsafe.exits());
+    process.longest_failsafe_ns = Some(lp.failsafe.longest_ns());
     let summary = opts.body.summary(&lp.plant, &lp.stats, wall);
     drop(lp);
     drop(grant);
@@ -438,11 +434,7 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     /// `FAILSAFE` while the plant is in failsafe.
     #[inline]
     fn failsafe_flag(&self) -> u32 {
-        if self.failsafe_since.is_some() {
-            flags::FAILSAFE
-        } else {
-            0
-        }
+        self.failsafe.flag()
     }
 
     #[inline]
@@ -480,8 +472,8 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             longest_gap_ns: self.commands.longest_gap(now),
             stale: self.c.peer.stale(),
             rejected: self.c.peer.rejected(&self.link),
-            failsafe: self.failsafe_since.is_some(),
-            failsafe_entries: self.c.failsafe_entries,
+            failsafe: self.failsafe.active(),
+            failsafe_entries: self.failsafe.entries(),
             commands_applied: self.c.applied,
             ..body::status(&self.plant, &self.stats)
         }));
@@ -673,40 +665,27 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
             }
         }
         let now = if published { monotonic_ns() } else { now };
-        match (fresh, self.failsafe_since) {
-            (Some(cmd), since) => {
-                if let Some(since) = since {
-                    let lasted = now - since;
-                    self.c.failsafe_exits += 1;
-                    self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(lasted);
-                    self.events.emit(LoopEvent::FailsafeLeft {
-                        sim_time: self.plant.time(),
-                        lasted_ns: lasted,
-                    });
-                    self.failsafe_since = None;
-                }
+        match fresh {
+            Some(cmd) => {
+                self.failsafe
+                    .fresh(now, self.plant.time(), &mut self.events);
                 self.commands.fresh(now);
                 self.fresh_since_tick = true;
                 self.last_applied_state = cmd.state_seq;
                 self.apply(&cmd);
             }
-            (None, None) if self.commands.gap(now) > self.timeout_ns => {
-                self.failsafe_since = Some(now);
-                self.c.failsafe_entries += 1;
+            None => {
                 let zero = self.opts.failsafe == FailsafeMode::Zero;
-                if zero {
+                let gap = self.commands.gap(now);
+                let t = self.plant.time();
+                if self
+                    .failsafe
+                    .silent(now, gap, self.timeout_ns, zero, t, &mut self.events)
+                    && zero
+                {
                     let _ = self.plant.set_rotor_command([0.0; 4]);
                 }
-                self.events.emit(LoopEvent::FailsafeEntered {
-                    sim_time: self.plant.time(),
-                    silent_ns: self.commands.gap(now),
-                    zero,
-                });
             }
-            (None, Some(since)) => {
-                self.c.longest_failsafe_ns = self.c.longest_failsafe_ns.max(now - since);
-            }
-            (None, None) => {}
         }
         if k.is_multiple_of(ratio) {
             if !self.fresh_since_tick {

@@ -31,6 +31,7 @@ use hil_link::ipc::{IpcOptions, join_domain};
 use hil_link::link::LinkError;
 use hil_link::link::{IpcLink, Link, SocketLink, Transport, Wire};
 use hil_link::messages::{RotorCommand, State};
+use hil_link::signals::Signals;
 use hil_link::topics::Topics;
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -40,6 +41,7 @@ use crate::error::NodeError;
 pub trait Message: Debug + ZeroCopySend + Copy + Wire + Send + 'static {}
 impl Message for State {}
 impl Message for RotorCommand {}
+impl Message for Signals {}
 
 /// Which end of the rig a node is: what it sends, what it takes, where.
 pub trait Side {
@@ -77,6 +79,39 @@ impl Side for ControllerSide {
         (
             (t.rotor_cmd(), t.rotor_cmd_event()),
             (t.state(), t.state_event()),
+        )
+    }
+    fn sockets<T: Clone>(plant: &T, controller: &T) -> (T, T) {
+        (controller.clone(), plant.clone())
+    }
+}
+
+/// A model's plant: sends its outputs, takes its inputs, both Signals (docs/fmu.md).
+pub struct ModelSide;
+/// A model's controller: sends the inputs, takes the outputs.
+pub struct ModelControllerSide;
+
+impl Side for ModelSide {
+    type Out = Signals;
+    type In = Signals;
+    fn services(t: &Topics) -> ((String, String), (String, String)) {
+        (
+            (t.signals(), t.signals_event()),
+            (t.inputs(), t.inputs_event()),
+        )
+    }
+    fn sockets<T: Clone>(plant: &T, controller: &T) -> (T, T) {
+        (plant.clone(), controller.clone())
+    }
+}
+
+impl Side for ModelControllerSide {
+    type Out = Signals;
+    type In = Signals;
+    fn services(t: &Topics) -> ((String, String), (String, String)) {
+        (
+            (t.inputs(), t.inputs_event()),
+            (t.signals(), t.signals_event()),
         )
     }
     fn sockets<T: Clone>(plant: &T, controller: &T) -> (T, T) {

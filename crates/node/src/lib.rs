@@ -27,8 +27,10 @@
 pub mod connect;
 pub mod drive;
 pub mod error;
+pub mod failsafe;
 pub mod figures;
 pub mod options;
 pub mod peer;
 pub mod recorder;
+pub mod silence;
 pub mod status;

@@ -26,3 +26,4 @@ pub mod mcap_log;
 pub mod recording;
 pub mod report;
 pub mod runlog;
+pub mod signal_log;

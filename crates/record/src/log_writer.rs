@@ -1,6 +1,8 @@
 //! Writes the run log off the hot path: the loop pushes rows into a wait-free ring, a thread
-//! writes them out and flushes at least every [`FLUSH_EVERY`], so a killed plant loses at most
-//! that much of its log. The same thread feeds the process's [`Recording`] when it has one: the
+//! writes them out and flushes at least every [`FLUSH_EVERY`] it runs, so a killed plant loses
+//! that much of its log when the machine leaves the writer CPU time (on one whose cores are all
+//! busy at normal priority, the nice-19 writer lags: seen 0.3 s behind with four busy loops on
+//! two cores). What reached the file is whole and without a gap either way. The same thread feeds the process's [`Recording`] when it has one: the
 //! MCAP file (every kept row, with its step's figures, and the process's events) and the live
 //! view (a row every period of its rate), so the loop pays one push per step whatever it records.
 //!

@@ -72,8 +72,22 @@ pub fn write_header(out: &mut impl Write) -> io::Result<()> {
 
 /// Writes one row.
 pub fn write_row(out: &mut impl Write, row: &RunRow) -> io::Result<()> {
+    write_values(out, None, &row.values())
+}
+
+/// The header of a log of any model's signals: `t`, then the signals' names.
+pub fn write_signal_header(out: &mut impl Write, names: &[&str]) -> io::Result<()> {
+    writeln!(out, "t,{}", names.join(","))
+}
+
+/// One row of a log of any model's signals: `t`, then the values, as the header names them.
+pub fn write_signal_row(out: &mut impl Write, t: f64, values: &[f64]) -> io::Result<()> {
+    write_values(out, Some(t), values)
+}
+
+fn write_values(out: &mut impl Write, first: Option<f64>, values: &[f64]) -> io::Result<()> {
     let mut buf = ryu::Buffer::new();
-    for (i, v) in row.values().iter().enumerate() {
+    for (i, v) in first.iter().chain(values).enumerate() {
         if i > 0 {
             out.write_all(b",")?;
         }
