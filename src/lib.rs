@@ -5,6 +5,7 @@
 
 pub mod cli;
 pub mod config;
+pub mod open_loop;
 pub mod plot;
 pub mod sim;
 pub mod sweep;
@@ -14,3 +15,4 @@ pub mod sweep_plot;
 pub use hil_record::{flight_stats, runlog};
 
 pub use cli::controller::controller_main;
+pub use cli::model_controller::model_controller_main;

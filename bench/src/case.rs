@@ -15,6 +15,10 @@ pub struct Case {
     /// The user's controller program (its command line), for an `external` case.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub controller_cmd: Option<ExternalCmd>,
+    /// The model in the quadrotor's place (`hil bench --fmu`), by its name: the case flies it
+    /// under the external controller.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
 }
 
 /// A user's controller program, as `hil bench --controller-cmd` was given it.
@@ -29,12 +33,13 @@ pub struct ExternalCmd {
 }
 
 impl Case {
-    /// `lqr/triggered/spin/iceoryx2`.
+    /// `lqr/triggered/spin/iceoryx2`; a model's case `external@Pendulum/free/spin/iceoryx2`.
     pub fn name(&self) -> String {
-        format!(
-            "{}/{}/{}/{}",
-            self.law, self.sync, self.wait, self.transport
-        )
+        let law = match &self.model {
+            Some(m) => format!("{}@{m}", self.law),
+            None => self.law.clone(),
+        };
+        format!("{law}/{}/{}/{}", self.sync, self.wait, self.transport)
     }
 
     /// The iceoryx2 case a baseline is compared with.
@@ -64,6 +69,7 @@ pub fn matrix(
                     wait: wait.clone(),
                     transport: "iceoryx2".into(),
                     controller_cmd: None,
+                    model: None,
                 });
             }
         }
@@ -78,6 +84,7 @@ pub fn matrix(
                         wait: wait.clone(),
                         transport: transport.clone(),
                         controller_cmd: None,
+                        model: None,
                     });
                 }
             }
@@ -97,6 +104,7 @@ pub fn with_bridge(mut cases: Vec<Case>, law: &str, waits: &[String]) -> Vec<Cas
             wait: wait.clone(),
             transport: "bridge".into(),
             controller_cmd: None,
+            model: None,
         };
         let twin = bridge.on_iceoryx2();
         match cases.iter().position(|c| *c == twin) {
@@ -112,10 +120,12 @@ pub fn with_bridge(mut cases: Vec<Case>, law: &str, waits: &[String]) -> Vec<Cas
 
 /// The cases of users' controller programs: `external/SYNC/WAIT/iceoryx2` for each sync × wait
 /// (`external-N/...` for the N-th program when there are several), after the others, so that
-/// they are measured in the same run as ours.
+/// they are measured in the same run as ours; flying `model` in the quadrotor's place if given
+/// (`external@MODEL/...`).
 pub fn with_external(
     mut cases: Vec<Case>,
     programs: &[ExternalCmd],
+    model: Option<&str>,
     syncs: &[String],
     waits: &[String],
 ) -> Vec<Case> {
@@ -133,6 +143,7 @@ pub fn with_external(
                     wait: wait.clone(),
                     transport: "iceoryx2".into(),
                     controller_cmd: Some(cmd.clone()),
+                    model: model.map(str::to_owned),
                 });
             }
         }
@@ -174,11 +185,12 @@ mod tests {
             program: l.into(),
             args: vec![],
         };
-        let one = with_external(vec![], &[cmd("a")], &s(&["triggered"]), &s(&["spin"]));
+        let one = with_external(vec![], &[cmd("a")], None, &s(&["triggered"]), &s(&["spin"]));
         assert_eq!(one[0].name(), "external/triggered/spin/iceoryx2");
         let two = with_external(
             vec![],
             &[cmd("a"), cmd("b")],
+            None,
             &s(&["triggered"]),
             &s(&["spin", "sleep"]),
         );
@@ -193,6 +205,14 @@ mod tests {
             ]
         );
         assert_eq!(two[3].controller_cmd.as_ref().unwrap().line, "b");
+        let model = with_external(
+            vec![],
+            &[cmd("a")],
+            Some("Pendulum"),
+            &s(&["free"]),
+            &s(&["spin"]),
+        );
+        assert_eq!(model[0].name(), "external@Pendulum/free/spin/iceoryx2");
     }
 
     #[test]

@@ -43,6 +43,9 @@ pub struct CaseReport {
     /// An `external` case: the user's controller program that ran in the controller's place.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub controller_cmd: Option<String>,
+    /// The model flown in the quadrotor's place (`hil bench --fmu`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
     /// Why the case failed (null if it did not): it then has no figures, and the other cases
     /// were measured all the same.
     pub error: Option<String>,
@@ -77,6 +80,9 @@ pub struct CaseFigures {
     pub wake_late_ns: LatencySummary,
     pub period_ns: LatencySummary,
     pub plant_wake_late_ns: LatencySummary,
+    /// The plant's turn (receive, step its body or model, publish): what an FMU costs beside
+    /// the quadrotor. Lockstep: from its start to the end of its step, the round trip included.
+    pub plant_step_ns: LatencySummary,
     /// A bridge case: at the bridge, vehicle state received → the command answering it sent (the
     /// iceoryx2 round trip through the controller, and the bridge's decoding and encoding);
     /// empty in the other cases.
@@ -187,6 +193,7 @@ impl CaseReport {
             wait: case.wait.clone(),
             transport: case.transport.clone(),
             controller_cmd: case.controller_cmd.as_ref().map(|c| c.line.clone()),
+            model: case.model.clone(),
             error,
             figures,
         }
@@ -221,6 +228,7 @@ impl CaseFigures {
             wake_late_ns: summary(r.hist.get("wake_late_ns")),
             period_ns: summary(r.hist.get("period_ns")),
             plant_wake_late_ns: summary(r.hist.get("plant_wake_late_ns")),
+            plant_step_ns: summary(r.hist.get("plant_step_ns")),
             bridge_latency_ns: LatencySummary::default(),
             cpu_ns: cpu(r),
             wall_ns: wall(r),
@@ -270,6 +278,7 @@ impl CaseFigures {
             wake_late_ns: summary(r.hist.get("wake_late_ns")),
             period_ns: summary(r.hist.get("period_ns")),
             plant_wake_late_ns: LatencySummary::default(),
+            plant_step_ns: LatencySummary::default(),
             bridge_latency_ns: summary(r.hist.get("bridge_latency_ns")),
             cpu_ns: cpu(r),
             wall_ns: wall(r),
@@ -457,12 +466,12 @@ fn times(x: f64) -> String {
 fn row(s: &mut String, label: &str, h: &LatencySummary) {
     let us = |ns: u64| ns as f64 / 1e3;
     if h.count == 0 {
-        let _ = writeln!(s, "  {label:<36} {:>9}", "-");
+        let _ = writeln!(s, "  {label:<44} {:>9}", "-");
         return;
     }
     let _ = writeln!(
         s,
-        "  {label:<36} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",
+        "  {label:<44} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",
         us(h.p50),
         us(h.p90),
         us(h.p99),
@@ -479,7 +488,7 @@ type Pick = fn(&CaseFigures) -> &LatencySummary;
 
 /// A failed case's row in a section: no figures.
 fn failed_row(s: &mut String, label: &str) {
-    let _ = writeln!(s, "  {label:<36} {:>9}", "FAILED");
+    let _ = writeln!(s, "  {label:<44} {:>9}", "FAILED");
 }
 
 /// The table on stdout.
@@ -512,7 +521,7 @@ pub fn table(r: &BenchReport) -> String {
         ))
     );
     let header = format!(
-        "  {:<36} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+        "  {:<44} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
         "µs", "p50", "p90", "p99", "p99.9", "p99.99", "max", "mean", "count"
     );
     let any_bridge = r.cases.iter().any(|c| c.transport == "bridge");
@@ -538,6 +547,11 @@ pub fn table(r: &BenchReport) -> String {
             false,
         ),
         ("controller period", |c| &c.period_ns, false),
+        (
+            "plant turn (receive, step the body or model, publish; lockstep: with the round trip)",
+            |c| &c.plant_step_ns,
+            false,
+        ),
     ];
     if any_bridge {
         sections.insert(1, (bridge_title, |c| &c.bridge_latency_ns, true));
@@ -577,7 +591,7 @@ pub fn table(r: &BenchReport) -> String {
     let _ = writeln!(s, "\ncounts");
     let _ = writeln!(
         s,
-        "  {:<36} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
+        "  {:<44} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
         "",
         "steps",
         "overruns",
@@ -596,7 +610,7 @@ pub fn table(r: &BenchReport) -> String {
         };
         let _ = writeln!(
             s,
-            "  {:<36} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
+            "  {:<44} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
             c.name,
             f.steps,
             f.overruns,
@@ -621,7 +635,7 @@ pub fn table(r: &BenchReport) -> String {
         for x in &r.ratios {
             let _ = writeln!(
                 s,
-                "  {:<36} p50 {:>6}×   p99 {:>6}×",
+                "  {:<44} p50 {:>6}×   p99 {:>6}×",
                 x.baseline,
                 times(x.p50),
                 times(x.p99)
@@ -638,7 +652,7 @@ pub fn table(r: &BenchReport) -> String {
         );
         let _ = writeln!(
             s,
-            "  {:<36} {:>9} {:>9} {:>9} {:>12} {:>11} {:>10}",
+            "  {:<44} {:>9} {:>9} {:>9} {:>12} {:>11} {:>10}",
             "", "p50/flat", "p99/flat", "p50/paced", "steps/s", "plant core", "ctrl core"
         );
         let pct = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{:.1} %", 100.0 * x));
@@ -651,7 +665,7 @@ pub fn table(r: &BenchReport) -> String {
             };
             let _ = writeln!(
                 s,
-                "  {:<36} {:>8.2}× {:>8.2}× {:>9} {:>12.0} {:>11} {:>10}",
+                "  {:<44} {:>8.2}× {:>8.2}× {:>9} {:>12.0} {:>11} {:>10}",
                 c.name,
                 f.latency_ns.p50 as f64 / rt.p50.max(1) as f64,
                 f.latency_ns.p99 as f64 / rt.p99.max(1) as f64,
@@ -692,7 +706,7 @@ pub fn table(r: &BenchReport) -> String {
             "\nexternal controllers (compute: the compute_ns of their commands)"
         );
         for (law, cmd) in external {
-            let _ = writeln!(s, "  {law:<36} {cmd}");
+            let _ = writeln!(s, "  {law:<44} {cmd}");
         }
     }
     let failed: Vec<&CaseReport> = r.failed().collect();
@@ -705,7 +719,7 @@ failed: {} of {} cases (no figures; the others were measured)",
             r.cases.len()
         );
         for c in failed {
-            let _ = writeln!(s, "  {:<36} {}", c.name, c.error.as_deref().unwrap_or(""));
+            let _ = writeln!(s, "  {:<44} {}", c.name, c.error.as_deref().unwrap_or(""));
         }
     }
     s

@@ -36,6 +36,17 @@ pub struct RunOptions {
     pub ipc: IpcOptions,
     /// UDP ports from here, two per case.
     pub udp_base_port: u16,
+    /// The model of the cases that fly one (`hil bench --fmu`).
+    pub model: Option<ModelRun>,
+}
+
+/// How a case flies a model instead of the quadrotor.
+#[derive(Debug, Clone, Default)]
+pub struct ModelRun {
+    /// What `hil plant` is given (`--fmu MODEL.fmu`, its options).
+    pub plant_args: Vec<String>,
+    /// What the controller program is told (`HIL_MODEL_OUTPUTS`, `HIL_MODEL_INPUTS`).
+    pub env: Vec<(String, String)>,
 }
 
 /// What one case measured.
@@ -255,9 +266,13 @@ pub fn run_case(opts: &RunOptions, case: &Case, index: usize) -> Result<CaseResu
         "tcp/{}:{port}",
         hosts.as_ref().map_or("127.0.0.1", |h| h.a.addr.as_str())
     );
+    let model = opts.model.as_ref().filter(|_| case.model.is_some());
     let command = |role: &str, cpu: usize| {
         let mut args = vec![role.to_owned()];
         args.extend(common.iter().cloned());
+        if let (Some(m), "plant") = (model, role) {
+            args.extend(m.plant_args.iter().cloned());
+        }
         args.extend(rt.iter().cloned());
         args.extend(["--cpu".into(), cpu.to_string()]);
         if transport == "zenoh" {
@@ -355,6 +370,11 @@ fn external(
     }
     for (k, v) in env {
         spec = spec.env(k, v);
+    }
+    if let (Some(m), Some(_)) = (&opts.model, &case.model) {
+        for (k, v) in &m.env {
+            spec = spec.env(k, v);
+        }
     }
     spec
 }

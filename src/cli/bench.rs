@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::anyhow;
 use clap::Args;
 use hil_bench::case::{ExternalCmd, matrix, with_bridge, with_external};
-use hil_bench::runner::RunOptions;
+use hil_bench::runner::{ModelRun, RunOptions};
 use hil_bench::{BenchOptions, report};
 use hil_link::ipc::IpcOptions;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -33,7 +33,9 @@ const BASELINES: [&str; 2] = ["udp", "uds"];
     hil bench --laws lqr --syncs triggered --waits spin --duration 30 --rt-priority 80\n  \
     hil bench --bridge --laws lqr --syncs lockstep --waits spin,hybrid --baselines none --duration 100\n  \
     hil bench --laws lqr --syncs triggered --waits spin,sleep --baselines none \\\n    \
-      --controller-cmd \"target/venv/bin/python examples/python/lqr.py\" --controller-cmd ./hover")]
+      --controller-cmd \"target/venv/bin/python examples/python/lqr.py\" --controller-cmd ./hover\n  \
+    hil bench --laws lqr --syncs lockstep,free --waits hybrid --baselines none \\\n    \
+      --fmu Pendulum.fmu --param theta0=2.84 --fmu-preload \"$LIBPYTHON\" --controller-cmd target/release/pendulum-lqr")]
 pub struct BenchArgs {
     /// Laws to measure (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = LAWS.map(String::from), value_parser = one_of(&LAWS))]
@@ -97,6 +99,11 @@ pub struct BenchArgs {
     /// "external"` and `"controller_cmd"` in the JSON; their compute is what their commands say.
     #[arg(long, value_name = "CMD", value_parser = super::controller_cmd::controller_cmd)]
     pub controller_cmd: Vec<super::controller_cmd::ControllerCmd>,
+    /// A model (an FMU) flown by the --controller-cmd programs in the quadrotor's place:
+    /// their cases are `external@MODEL/SYNC/WAIT/iceoryx2` (lockstep and free), measured beside
+    /// the quadrotor's own (docs/fmu.md).
+    #[command(flatten)]
+    pub fmu: super::fmu_args::FmuArgs,
     /// UDP ports used from here (two per case).
     #[arg(long, default_value_t = 47900, value_name = "PORT", value_parser = clap::value_parser!(u16).range(1..65535), allow_hyphen_values = true)]
     pub udp_port: u16,
@@ -126,6 +133,37 @@ fn rate(s: &str) -> Result<f64, String> {
     } else {
         Err(format!("`{s}` must be a rate in (0, 100000] Hz"))
     }
+}
+
+/// `hil bench --fmu`: the model opened once here (a bad one is refused before any case runs),
+/// its name, and how its cases' plant and controllers are told of it.
+fn model_cases(
+    args: &BenchArgs,
+    fmu: &std::path::Path,
+    duration: f64,
+) -> Result<(String, ModelRun), Failure> {
+    if args.controller_cmd.is_empty() {
+        return Err(input(anyhow!(
+            "--fmu {}: a model is flown by a controller of the user's: give --controller-cmd \
+             (docs/fmu.md)",
+            fmu.display()
+        )));
+    }
+    if !args.syncs.iter().any(|s| s != "triggered") {
+        return Err(input(anyhow!(
+            "--fmu: a model's run is lockstep or free; add one of them to --syncs"
+        )));
+    }
+    let timing = hil_loop::timing::Timing::new(args.rate, args.rate, duration).map_err(input)?;
+    let model = super::model_plant::open(&args.fmu, fmu, &timing)?;
+    let run = ModelRun {
+        plant_args: args.fmu.to_args(),
+        env: super::model_plant::names_env(&model)
+            .into_iter()
+            .map(|(k, v)| (k.to_owned(), v))
+            .collect(),
+    };
+    Ok((model.description().model_name.clone(), run))
 }
 
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
@@ -168,7 +206,24 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             args: c.args.clone(),
         })
         .collect();
-    cases = with_external(cases, &programs, &args.syncs, &args.waits);
+    let model = match &args.fmu.fmu {
+        Some(fmu) => Some(model_cases(&args, fmu, duration)?),
+        None => None,
+    };
+    cases = match &model {
+        // With a model, the programs are its controllers: they fly it, not the quadrotor, in
+        // the sync modes a model's run has.
+        Some((name, _)) => {
+            let syncs: Vec<String> = args
+                .syncs
+                .iter()
+                .filter(|s| *s != "triggered")
+                .cloned()
+                .collect();
+            with_external(cases, &programs, Some(name), &syncs, &args.waits)
+        }
+        None => with_external(cases, &programs, None, &args.syncs, &args.waits),
+    };
     let bridge_cpus = args.bridge_cpus.unwrap_or((args.cpus.0, args.cpus.0));
     if args.bridge
         && let Some(law) = args.laws.first()
@@ -205,6 +260,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             cpu_dma_latency: args.cpu_dma_latency,
             ipc,
             udp_base_port: args.udp_port,
+            model: model.map(|(_, run)| run),
         },
         floor_round_trips: if args.quick { 20_000 } else { 200_000 },
         cases,

@@ -25,16 +25,24 @@ use crate::sim::Course;
     hil controller --sync lockstep               # shell 2\n  \
     hil controller --law fl --sync triggered --wait spin --cpu 1 --json\n  \
     hil controller --sync lockstep --out seen.csv   # what the controller saw and sent\n  \
-    hil controller --mcap seen.mcap --foxglove 127.0.0.1:8766\n\
+    hil controller --mcap seen.mcap --foxglove 127.0.0.1:8766\n  \
+    hil controller --fmu lqr.fmu --sync lockstep     # a controller FMU flying a model (docs/fmu.md)\n\
     Two hosts (a build with --features zenoh; docs/two-hosts.md):\n  \
     hil plant --transport zenoh --zenoh-listen tcp/0.0.0.0:7447 --sync free          # host A\n  \
     hil controller --transport zenoh --zenoh-connect tcp/10.0.0.1:7447 --sync free  # host B")]
 pub struct ControllerArgs {
-    /// Control law.
+    /// Control law (not with --fmu).
     #[arg(long, value_enum, default_value = "lqr")]
     pub law: LawArg,
     #[command(flatten)]
     pub process: ControllerProcessArgs,
+    /// A controller exported as an FMU, flying a model's run (`hil run --fmu`): its inputs are
+    /// the plant's outputs of the same names, its outputs the plant's inputs (docs/fmu.md).
+    #[command(flatten)]
+    pub fmu: super::fmu_args::FmuArgs,
+    /// With --fmu: the run's signal names.
+    #[command(flatten)]
+    pub names: super::fmu_args::ModelNamesArgs,
 }
 
 /// Every option of a controller process but the law: `hil controller`'s, and those of a user's

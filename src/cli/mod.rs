@@ -9,8 +9,13 @@ mod controller_cmd;
 mod exe;
 mod failure;
 mod flight_args;
+mod fmu;
+mod fmu_args;
+mod fmu_controller;
 mod gains;
 mod logging;
+pub mod model_controller;
+mod model_plant;
 mod paths;
 mod plant;
 mod plot;
@@ -53,6 +58,7 @@ enum Command {
     Soak(soak::SoakArgs),
     Clean(clean::CleanArgs),
     Contract(contract::ContractArgs),
+    Fmu(fmu::FmuCommandArgs),
 }
 
 /// The `hil` binary: parses its arguments, sets up the human log, runs the subcommand.
@@ -78,10 +84,19 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Vehicle(args) => process::run("vehicle", &args.events.clone(), || {
             bridge::run_vehicle(args)
         }),
-        Command::Plant(args) => process::run("plant", &args.events.clone(), || plant::run(args)),
+        Command::Plant(args) => process::run("plant", &args.events.clone(), || {
+            match args.fmu.fmu.clone() {
+                Some(fmu) => model_plant::run(&args, &fmu),
+                None => plant::run(args),
+            }
+        }),
         Command::Controller(args) => {
             process::run("controller", &args.process.events.clone(), || {
-                controller::run(args)
+                if args.fmu.fmu.is_some() {
+                    fmu_controller::run(args)
+                } else {
+                    controller::run(args)
+                }
             })
         }
         Command::Gains(args) => gains::run(args),
@@ -89,5 +104,6 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Soak(args) => soak::run(args),
         Command::Clean(args) => clean::run(args),
         Command::Contract(args) => contract::run(args),
+        Command::Fmu(args) => fmu::run(args),
     }
 }

@@ -29,7 +29,8 @@ pub enum FailsafeArg {
     hil plant --sync lockstep --out run.csv      # shell 1\n  \
     hil controller --sync lockstep               # shell 2\n  \
     hil plant --law fl --cpu 0 --cmd-timeout 0.005 --failsafe zero --json\n  \
-    hil plant --mcap flight.mcap --foxglove      # record for Foxglove and PlotJuggler, and serve it live\n\
+    hil plant --mcap flight.mcap --foxglove      # record for Foxglove and PlotJuggler, and serve it live\n  \
+    hil plant --fmu pendulum.fmu --sync lockstep --out p.csv   # a model of your own (docs/fmu.md)\n\
     Two hosts (a build with --features zenoh; docs/two-hosts.md):\n  \
     hil plant --transport zenoh --zenoh-listen tcp/0.0.0.0:7447 --sync free          # host A\n  \
     hil controller --transport zenoh --zenoh-connect tcp/10.0.0.1:7447 --sync free  # host B")]
@@ -64,6 +65,10 @@ pub struct PlantArgs {
     /// Print only the summary, as one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// A model of the user's (an FMU) in the quadrotor's place, publishing its outputs and
+    /// taking its inputs as Signals (docs/fmu.md).
+    #[command(flatten)]
+    pub fmu: super::fmu_args::FmuArgs,
 }
 
 /// The lockstep command timeout when none is given: long enough for a scheduler hiccup on a

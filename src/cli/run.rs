@@ -8,10 +8,13 @@ use anyhow::{Context, anyhow};
 use clap::Args;
 use hil_link::ipc::{Inbox, leave_domain, open_node};
 use hil_link::messages::State as StateMsg;
+use hil_link::signals::Signals;
 use hil_loop::shutdown::Shutdown;
 use hil_record::log_writer::{EndRecord, end_record_path};
 use hil_record::report::FlightSummary;
 use hil_supervisor::{ChildSpec, Finished, StderrTo, Supervisor};
+use iceoryx2::node::Node;
+use iceoryx2::prelude::ipc;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 
@@ -32,7 +35,9 @@ use super::sim::summary_table_titled;
     hil run --law fl --sync triggered --plot fl.png --json\n  \
     hil run --sync lockstep --controller-cmd \"target/venv/bin/python examples/python/lqr.py\"\n  \
     hil run --mcap flight.mcap --foxglove            # record it for Foxglove and PlotJuggler, and watch it live\n  \
-    hil run --sync lockstep --transport zenoh        # both over Zenoh on loopback (--features zenoh)")]
+    hil run --sync lockstep --transport zenoh        # both over Zenoh on loopback (--features zenoh)\n\
+A model of your own, as an FMU (docs/fmu.md):\n  \
+    hil run --fmu pendulum.fmu --param theta0=2.84 --sync lockstep --out p.csv --controller-cmd \"target/venv/bin/python examples/fmu/pendulum_lqr.py\"")]
 pub struct RunCmdArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
@@ -67,6 +72,11 @@ pub struct RunCmdArgs {
     /// the same ones `hil controller`'s options read.
     #[arg(long, value_name = "CMD", value_parser = super::controller_cmd::controller_cmd, conflicts_with_all = ["law", "state_timeout"])]
     pub controller_cmd: Option<super::controller_cmd::ControllerCmd>,
+    /// With --fmu: a controller exported as an FMU, run as `hil controller --fmu` (its inputs the
+    /// model's outputs of the same names, its outputs the model's inputs; --fmu-preload serves
+    /// both FMUs).
+    #[arg(long, value_name = "CONTROLLER.fmu", requires = "fmu", conflicts_with_all = ["controller_cmd", "law"])]
+    pub controller_fmu: Option<PathBuf>,
     /// The controller's stale-State timeout (s); see `hil controller --help`.
     #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     pub state_timeout: Option<f64>,
@@ -87,6 +97,81 @@ pub struct RunCmdArgs {
     /// and events.
     #[command(flatten)]
     pub record: RecordArgs,
+    /// A model of the user's (an FMU) in the quadrotor's place, flown by the controller of
+    /// --controller-cmd, which learns the signals' names from HIL_MODEL_OUTPUTS and
+    /// HIL_MODEL_INPUTS (docs/fmu.md).
+    #[command(flatten)]
+    pub fmu: super::fmu_args::FmuArgs,
+}
+
+/// `hil run --fmu`: the FMU opened here once, so that a bad model or option is refused before
+/// any process starts, and the names of its signals for the controller's environment.
+fn model_run(
+    args: &RunCmdArgs,
+    fmu: &std::path::Path,
+) -> Result<Vec<(&'static str, String)>, Failure> {
+    if args.controller_cmd.is_none() && args.controller_fmu.is_none() {
+        return Err(input(anyhow!(
+            "--fmu {}: a model is flown by a controller of the user's: give --controller-cmd \
+             or --controller-fmu (docs/fmu.md)",
+            fmu.display()
+        )));
+    }
+    if args.plot.is_some() || args.record.mcap.is_some() || args.record.foxglove.is_some() {
+        return Err(input(anyhow!(
+            "--fmu: --plot, --mcap and --foxglove draw and record the quadrotor, not a model \
+             yet; the model's run log is --out (docs/fmu.md)"
+        )));
+    }
+    super::model_plant::refuse_triggered(args.run.pace.sync.into())?;
+    let c = &args.flight.course;
+    let timing =
+        hil_loop::timing::Timing::new(c.plant_rate, c.control_rate, c.duration).map_err(input)?;
+    let model = super::model_plant::open(&args.fmu, fmu, &timing)?;
+    Ok(super::model_plant::names_env(&model))
+}
+
+/// `hil run`'s third reader, for the progress bar: the plant's State, or a model's Signals.
+struct Observer {
+    // Declared before the node: the port goes first.
+    inbox: Observed,
+    _node: Node<ipc::Service>,
+}
+
+enum Observed {
+    State(Inbox<StateMsg>),
+    Signals(Inbox<Signals>),
+}
+
+impl Observer {
+    fn open(args: &RunCmdArgs, config: &iceoryx2::config::Config, model: bool) -> Option<Self> {
+        let node = open_node(&format!("hil-run-{}", args.run.domain.run_id), config).ok()?;
+        let t = args.run.topics();
+        let inbox = if model {
+            Observed::Signals(Inbox::open(&node, &t.signals(), &t.signals_event()).ok()?)
+        } else {
+            Observed::State(Inbox::open(&node, &t.state(), &t.state_event()).ok()?)
+        };
+        Some(Self { inbox, _node: node })
+    }
+
+    /// The simulated time of the newest sample since the last look.
+    fn newest_time(&self) -> Option<f64> {
+        let mut newest = None;
+        match &self.inbox {
+            Observed::State(i) => {
+                while let Ok(Some(s)) = i.receive() {
+                    newest = Some(s.sim_time);
+                }
+            }
+            Observed::Signals(i) => {
+                while let Ok(Some(s)) = i.receive() {
+                    newest = Some(s.sim_time);
+                }
+            }
+        }
+        newest
+    }
 }
 
 pub fn cpus(s: &str) -> Result<(usize, usize), String> {
@@ -121,13 +206,21 @@ fn report(f: &Finished) -> Option<Value> {
 
 /// How the user's controller program is started: its own command line, the run's options in
 /// the environment (and `HIL_EVENTS` from the supervisor), on the controller's CPU if pinned.
-fn external_spec(cmd: &ControllerCmd, a: &RunCmdArgs, bar: &ProgressBar) -> ChildSpec {
+fn external_spec(
+    cmd: &ControllerCmd,
+    a: &RunCmdArgs,
+    model: &[(&'static str, String)],
+    bar: &ProgressBar,
+) -> ChildSpec {
     let b = bar.clone();
     let mut spec = ChildSpec::new("controller", &cmd.program, &cmd.args).stderr(StderrTo::Forward(
         Box::new(move |line| b.suspend(|| eprintln!("[controller] {line}"))),
     ));
     for (k, v) in external_env(&a.flight.course, &a.run.domain, &a.run.pace) {
         spec = spec.env(k, v);
+    }
+    for (k, v) in model {
+        spec = spec.env(*k, v);
     }
     if let Some((_, c)) = a.cpus {
         spec = spec.pinned(c, None);
@@ -225,6 +318,8 @@ fn zenoh_pair(z: &super::process_args::ZenohArgs) -> (Vec<String>, Vec<String>) 
 fn law_label(a: &RunCmdArgs) -> &'static str {
     if a.controller_cmd.is_some() {
         "external"
+    } else if a.controller_fmu.is_some() {
+        "fmu"
     } else {
         super::flight_args::law_name(a.flight.law)
     }
@@ -252,6 +347,10 @@ fn refuse_unusable(r: &RecordArgs) -> Result<(), Failure> {
 
 pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     // Refuse bad options here, once, with exit code 2, before any process starts.
+    let model = match &args.fmu.fmu {
+        Some(fmu) => Some(model_run(&args, fmu)?),
+        None => None,
+    };
     let flight = args.flight.flight()?;
     flight.controller().map_err(input)?;
     let config = args.run.ipc().config().map_err(input)?;
@@ -272,6 +371,9 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     let log = args.out.clone().or_else(|| temp_log.clone());
 
     let mut plant_args = common_args(&args);
+    if model.is_some() {
+        plant_args.extend(args.fmu.to_args());
+    }
     let mut ctl_args = common_args(&args);
     if let Some((p, c)) = args.cpus {
         plant_args.extend(["--cpu".into(), p.to_string()]);
@@ -327,9 +429,20 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     let plant = sup
         .spawn(spec("plant", &plant_args, &bar)?)
         .map_err(runtime)?;
-    let ctl_spec = match &args.controller_cmd {
-        Some(cmd) => external_spec(cmd, &args, &bar),
-        None => spec("controller", &ctl_args, &bar)?,
+    let ctl_spec = match (&args.controller_cmd, &args.controller_fmu) {
+        (Some(cmd), _) => external_spec(cmd, &args, model.as_deref().unwrap_or_default(), &bar),
+        (None, Some(c)) => {
+            ctl_args.extend(["--fmu".into(), c.display().to_string()]);
+            for p in &args.fmu.fmu_preload {
+                ctl_args.extend(["--fmu-preload".into(), p.display().to_string()]);
+            }
+            let mut spec = spec("controller", &ctl_args, &bar)?;
+            for (k, v) in model.as_deref().unwrap_or_default() {
+                spec = spec.env(*k, v);
+            }
+            spec
+        }
+        (None, None) => spec("controller", &ctl_args, &bar)?,
     };
     let ctl = sup.spawn(ctl_spec).map_err(runtime)?;
     // Watches the State topic for the progress bar; a third reader the loops never wait for.
@@ -339,25 +452,13 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     let observer = if flat_out {
         None
     } else {
-        open_node(&format!("hil-run-{}", args.run.domain.run_id), &config)
-            .and_then(|node| {
-                let topics = args.run.topics();
-                Inbox::<StateMsg>::open(&node, &topics.state(), &topics.state_event())
-                    .map(|i| (node, i))
-            })
-            .ok()
+        Observer::open(&args, &config, model.is_some())
     };
 
     let mut interrupted = false;
     let failed: Option<String> = loop {
-        if let Some((_, inbox)) = &observer {
-            let mut newest = None;
-            while let Ok(Some(s)) = inbox.receive() {
-                newest = Some(s);
-            }
-            if let Some(s) = newest {
-                bar.set_position((s.sim_time * 1000.0) as u64);
-            }
+        if let Some(t) = observer.as_ref().and_then(Observer::newest_time) {
+            bar.set_position((t * 1000.0) as u64);
         }
         if shutdown.requested() && !interrupted {
             interrupted = true;
@@ -443,6 +544,10 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
         pv["law"] = cv["law"].as_str().unwrap_or("external").into();
         pv["controller_cmd"] = cmd.line.clone().into();
     }
+    if let Some(c) = &args.controller_fmu {
+        pv["law"] = cv["law"].clone();
+        pv["controller_fmu"] = c.display().to_string().into();
+    }
 
     if let (Some(png), Some(path)) = (&args.plot, &log) {
         let rows = crate::runlog::read_file(path).map_err(runtime)?;
@@ -461,6 +566,18 @@ pub fn run(args: RunCmdArgs) -> Result<(), Failure> {
     }
     if args.json {
         super::stdout::json(&pv)?;
+    } else if model.is_some() {
+        let summary: hil_plant::model_node::ModelSummary = serde_json::from_value(pv.clone())
+            .context("the plant's report is not a model's summary")
+            .map_err(runtime)?;
+        super::stdout::print(&format!(
+            "{}{}",
+            super::model_plant::summary_table("hil run", &summary),
+            loop_table_json(&[
+                ("plant", pv["processes"]["plant"].clone()),
+                ("controller", cv["processes"]["controller"].clone())
+            ])
+        ))?;
     } else {
         let summary: FlightSummary = serde_json::from_value(pv.clone())
             .context("the plant's report is not a flight summary")

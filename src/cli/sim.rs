@@ -5,12 +5,23 @@ use std::path::PathBuf;
 use crate::runlog;
 use crate::sim::{self, SimSummary};
 use anyhow::Context;
-use clap::Args;
+use clap::{ArgGroup, Args, ValueEnum};
+use hil_fmu::FmuModel;
+use hil_loop::timing::Timing;
 use hil_record::flight_channels::{Sample, StepFigures};
 use hil_record::mcap_log::McapLog;
+use hil_reference::table::SignalTable;
 
 use super::failure::{Failure, input, runtime};
 use super::flight_args::FlightArgs;
+use super::fmu_args::FmuArgs;
+use crate::open_loop::{self, LogTo, OpenLoopSummary};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SimControllerArg {
+    /// No controller: the model open loop, its inputs held or played from --input-csv.
+    None,
+}
 
 /// Fly the plant and the controller in one process, as fast as possible (the reference run).
 #[derive(Debug, Args)]
@@ -18,10 +29,25 @@ use super::flight_args::FlightArgs;
     hil sim --law fl --out fl.csv --plot fl.png\n  \
     hil sim --law dlqr --control-rate 250 --json\n  \
     hil sim --law lqr --reference waypoints.csv --config heavy.toml\n  \
-    hil sim --law fl --mcap fl.mcap                # for Foxglove, PlotJuggler, any MCAP reader")]
+    hil sim --law fl --mcap fl.mcap                # for Foxglove, PlotJuggler, any MCAP reader\n\
+A model of your own, as an FMU, open loop (docs/fmu.md):\n  \
+    hil sim --fmu pendulum.fmu --controller none --param l=0.8 --input-csv u.csv --out p.csv")]
+// The quadrotor's own options mean nothing to a model of the user's.
+#[command(group(ArgGroup::new("quadrotor").multiple(true)
+    .args(["law", "reference", "control_rate", "config", "plot", "mcap"])
+    .conflicts_with("fmu")))]
 pub struct SimArgs {
     #[command(flatten)]
     pub flight: FlightArgs,
+    #[command(flatten)]
+    pub fmu: FmuArgs,
+    /// With --fmu: what controls the model; `none` steps it open loop.
+    #[arg(long, value_enum, requires = "fmu")]
+    pub controller: Option<SimControllerArg>,
+    /// With --fmu --controller none: the inputs over time, a CSV file of a `t` column and one
+    /// column per input (linear between rows, held after the last); default: their start values.
+    #[arg(long, value_name = "FILE.csv", requires = "fmu")]
+    pub input_csv: Option<PathBuf>,
     /// Write the run log (CSV, one row per plant step) here.
     #[arg(long, value_parser = super::paths::output_file, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
@@ -41,6 +67,9 @@ pub struct SimArgs {
 }
 
 pub fn run(args: SimArgs) -> Result<(), Failure> {
+    if let Some(fmu) = &args.fmu.fmu {
+        return run_open_loop(&args, fmu);
+    }
     let flight = args.flight.flight()?;
     // Opened before the flight: a path that cannot be written is refused up front.
     let mcap = match &args.mcap {
@@ -103,6 +132,72 @@ pub fn run(args: SimArgs) -> Result<(), Failure> {
         super::stdout::print(&summary_table(&outcome.summary))?;
     }
     Ok(())
+}
+
+/// `hil sim --fmu MODEL.fmu --controller none`.
+fn run_open_loop(args: &SimArgs, fmu: &std::path::Path) -> Result<(), Failure> {
+    // Refused before the FMU is unzipped and its library loaded only to be dropped.
+    if args.controller.is_none() {
+        return Err(input(anyhow::anyhow!(
+            "--fmu {}: a controller in the loop with an FMU is not built yet; give \
+             --controller none to step the model open loop (docs/fmu.md)",
+            fmu.display()
+        )));
+    }
+    let c = &args.flight.course;
+    let timing = Timing::new(c.plant_rate, c.plant_rate, c.duration).map_err(input)?;
+    let mut model = FmuModel::open(fmu, &args.fmu.options(timing.dt()))
+        .context("--fmu")
+        .map_err(input)?;
+    for w in model.warnings() {
+        tracing::warn!("{}: {w}", fmu.display());
+    }
+    let names: Vec<&str> = model.inputs().iter().map(|s| s.name.as_str()).collect();
+    let table = match &args.input_csv {
+        Some(path) => Some(SignalTable::from_csv_file(path, &names).map_err(input)?),
+        None => None,
+    };
+    let log = args.out.as_deref().map(|path| LogTo {
+        path,
+        decimate: args.decimate,
+    });
+    let summary = open_loop::run(&mut model, table, timing.steps, log).map_err(runtime)?;
+    if args.json {
+        super::stdout::json(&summary)
+    } else {
+        super::stdout::print(&open_loop_table(&summary, c.plant_rate))
+    }
+}
+
+fn open_loop_table(s: &OpenLoopSummary, rate: f64) -> String {
+    let outputs: Vec<String> = s
+        .outputs
+        .iter()
+        .zip(&s.final_outputs)
+        .map(|(n, v)| format!("{n} = {v:.6}"))
+        .collect();
+    format!(
+        "hil sim: {model} (FMI {version}{tool}), open loop, {t} s, plant {rate} Hz\n\
+         \x20 steps      {steps} ({sps} steps/s)\n\
+         \x20 inputs     {inputs}\n\
+         \x20 at the end {outputs}\n",
+        model = s.model,
+        version = s.fmi_version,
+        tool = s
+            .generation_tool
+            .as_deref()
+            .map(|t| format!(", by {t}"))
+            .unwrap_or_default(),
+        t = s.sim_time_s,
+        steps = s.steps,
+        sps = steps_per_s(s.steps_per_s),
+        inputs = if s.inputs.is_empty() {
+            "none".to_owned()
+        } else {
+            s.inputs.join(", ")
+        },
+        outputs = outputs.join(", "),
+    )
 }
 
 fn steps_per_s(v: f64) -> String {
