@@ -26,14 +26,33 @@ SERVICES = {
     },
 }
 SERVICES["rotor_cmd_event"] = dict(SERVICES["state_event"])
+# A model's run (Signals/v1): its outputs travel as the State does (history 1: a controller that
+# joins gets the last at once), its inputs as the commands (history 0: an old answer answers
+# nothing).
+SERVICES["signals"] = dict(SERVICES["state"])
+SERVICES["signals_event"] = dict(SERVICES["state_event"])
+SERVICES["inputs"] = dict(SERVICES["rotor_cmd"])
+SERVICES["inputs_event"] = dict(SERVICES["rotor_cmd_event"])
 
 
 def topics(run_id: str) -> dict:
+    """Every topic of the run ``run_id``: the quadrotor's, and a model's (``model_topics``)."""
     return {
         "state": f"hil/{run_id}/state",
         "state_event": f"hil/{run_id}/state/event",
         "rotor_cmd": f"hil/{run_id}/rotor_cmd",
         "rotor_cmd_event": f"hil/{run_id}/rotor_cmd/event",
+        **model_topics(run_id),
+    }
+
+
+def model_topics(run_id: str) -> dict:
+    """The topics of a run whose plant is a model (Signals/v1 both ways)."""
+    return {
+        "signals": f"hil/{run_id}/signals",
+        "signals_event": f"hil/{run_id}/signals/event",
+        "inputs": f"hil/{run_id}/inputs",
+        "inputs_event": f"hil/{run_id}/inputs/event",
     }
 
 
@@ -59,13 +78,19 @@ def check_iceoryx2() -> None:
         )
 
 
-def describe(run_id: str = "default", state=messages.State, command=messages.RotorCommand) -> dict:
+def describe(
+    run_id: str = "default",
+    state=messages.State,
+    command=messages.RotorCommand,
+    signals=messages.Signals,
+) -> dict:
     """This side of the contract, in the shape of ``hil contract --json`` (units aside)."""
     return {
         "iceoryx2": ICEORYX2,
         "messages": {
             "State": messages.layout(state),
             "RotorCommand": messages.layout(command),
+            "Signals": messages.layout(signals),
         },
         "flags": dict(messages.FLAGS),
         "topics": topics(run_id),

@@ -85,6 +85,11 @@ class Link:
     ``settings`` has ``run_id``, ``iox2_prefix`` and ``iox2_root`` (None: iceoryx2's default
     folder). ``state``/``command`` are the mirrors to use; ``check_mirrors=False`` skips this
     package's own layout check, so that iceoryx2's refusal can be seen (a test does).
+
+    The keyword-only arguments make it any end of any run (``ModelLink`` uses them): ``inbox``
+    and ``outbox`` are the contract's topic keys it subscribes to and publishes on,
+    ``contract_types`` the contract's messages the two mirrors are held to, ``role`` the node's
+    name (``hil-<role>-<run-id>``).
     """
 
     def __init__(
@@ -93,12 +98,18 @@ class Link:
         state=messages.State,
         command=messages.RotorCommand,
         check_mirrors: bool = True,
+        *,
+        inbox: str = "state",
+        outbox: str = "rotor_cmd",
+        contract_types=(messages.State, messages.RotorCommand),
+        role: str = "controller",
     ):
         contract.check_iceoryx2()
         if check_mirrors:
-            check_mirror(state, messages.State)
-            check_mirror(command, messages.RotorCommand)
+            check_mirror(state, contract_types[0])
+            check_mirror(command, contract_types[1])
         self.state_type, self.command_type = state, command
+        self.inbox, self.outbox = inbox, outbox
         iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
         config = iox2.config.global_config()
         config.global_cfg.prefix = iox2.FileName.new(settings.iox2_prefix)
@@ -108,18 +119,18 @@ class Link:
         self.topics = contract.topics(settings.run_id)
         self.node = (
             iox2.NodeBuilder.new()
-            .name(iox2.NodeName.new(f"hil-controller-{settings.run_id}"))
+            .name(iox2.NodeName.new(f"hil-{role}-{settings.run_id}"))
             .config(config)
             .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
             .create(iox2.ServiceType.Ipc)
         )
-        # The inbox first: once the plant sees our commands' publisher, we already listen.
-        self.state_service = self._pub_sub("state", state)
+        # The inbox first: once the peer sees our publisher, we already listen.
+        self.state_service = self._pub_sub(inbox, state)
         self.subscriber = self.state_service.subscriber_builder().create()
-        self.listener = self._event("state_event").listener_builder().create()
-        self.command_service = self._pub_sub("rotor_cmd", command)
+        self.listener = self._event(inbox + "_event").listener_builder().create()
+        self.command_service = self._pub_sub(outbox, command)
         self.publisher = self.command_service.publisher_builder().create()
-        self.notifier = self._event("rotor_cmd_event").notifier_builder().create()
+        self.notifier = self._event(outbox + "_event").notifier_builder().create()
 
     def _pub_sub(self, which: str, mirror):
         name = self.topics[which]
@@ -155,7 +166,11 @@ class Link:
         )
 
     def plant_present(self) -> bool:
+        """Someone publishes on the inbox: the plant, for a controller's link."""
         return self.state_service.dynamic_config.number_of_publishers > 0
+
+    def peer_present(self) -> bool:
+        return self.plant_present()
 
     def close(self) -> None:
         """Leaves the run: the ports first, the node last (iceoryx2 removes what it owned)."""
@@ -168,3 +183,31 @@ class Link:
         self.state_service = self.command_service = None
         self.node = None
         gc.collect()
+
+
+class ModelLink(Link):
+    """An end of a run whose plant is a model: Signals both ways. The controller (``role``
+    "controller", the default) takes the model's outputs on ``signals`` and publishes its
+    inputs on ``inputs``; ``role="plant"`` is the other end (a plant, or a test's stand-in for
+    one). ``mirror`` is the Signals mirror to use for both."""
+
+    def __init__(
+        self,
+        settings,
+        mirror=messages.Signals,
+        check_mirrors: bool = True,
+        role: str = "controller",
+    ):
+        if role not in ("controller", "plant"):
+            raise ValueError(f"ModelLink role `{role}`: expected controller or plant")
+        inbox, outbox = ("signals", "inputs") if role == "controller" else ("inputs", "signals")
+        super().__init__(
+            settings,
+            mirror,
+            mirror,
+            check_mirrors,
+            inbox=inbox,
+            outbox=outbox,
+            contract_types=(messages.Signals, messages.Signals),
+            role=role,
+        )

@@ -45,6 +45,10 @@ class Settings:
     state_timeout: Optional[float] = None
     json: bool = False
     events: Optional[str] = None
+    # A model's run (``run_model``): the names of its outputs and inputs, comma-separated (or
+    # sequences), in message order; None: not told.
+    model_outputs: Optional[object] = None
+    model_inputs: Optional[object] = None
 
     @classmethod
     def from_env(cls, **overrides) -> "Settings":
@@ -61,6 +65,8 @@ class Settings:
             peer_timeout=float(e("HIL_PEER_TIMEOUT", "30")),
             json=e("HIL_JSON", "0") not in ("", "0", "false", "no", "off"),
             events=e("HIL_EVENTS") or None,
+            model_outputs=e("HIL_MODEL_OUTPUTS"),
+            model_inputs=e("HIL_MODEL_INPUTS"),
         )
         for k, v in overrides.items():
             setattr(s, k, v)
@@ -164,10 +170,21 @@ def _summary(values) -> dict:
 
 
 class _Loop:
-    def __init__(self, controller, settings: Settings, link: Link, events: Events):
+    """The protocol, for the quadrotor: States in, RotorCommands out. A subclass flies another
+    kind of message (``model._ModelLoop``: Signals both ways) by giving ``message`` and
+    ``WHAT`` and overriding ``bind``, ``bad`` and ``answer``."""
+
+    WHAT = "State"
+    # What starts a plant, for the error when none comes.
+    PLANT_CMD = "hil plant"
+
+    def __init__(self, controller, settings: Settings, link: Link, events: Events, message=State):
         self.ctl, self.s, self.link, self.ev = controller, settings, link, events
-        self.cur, self.nxt = State(), State()
-        self.size = ctypes.sizeof(State)
+        self.cur, self.nxt = message(), message()
+        self.size = ctypes.sizeof(message)
+        # The events' texts once, not per sample.
+        self.what_invalid = f"{self.WHAT} (marked invalid)"
+        self.what_old = f"{self.WHAT} (too old)"
         self.session = (os.getpid() << 40) ^ now_ns()
         self.seq = 0
         self.plant_session = None
@@ -184,6 +201,10 @@ class _Loop:
         self.last_sim_time = float("nan")
         self.notify = settings.sync != "free" and settings.wait != "spin"
         self.dt = 1.0 / settings.plant_rate
+        self.bind()
+
+    def bind(self) -> None:
+        """The controller's views of ``self.cur`` (it is refilled in place)."""
         try:
             import numpy as np
 
@@ -194,15 +215,19 @@ class _Loop:
 
     # -- taking States -------------------------------------------------------------------
 
+    def bad(self, s) -> Optional[str]:
+        """Why a received message is not one to control on, or None."""
+        return bad_state(s)
+
     def admit(self, s: State) -> bool:
         if s.flags & INVALID:
             self.stale += 1
-            self.ev.emit("stale", what="State (marked invalid)", total=self.stale)
+            self.ev.emit("stale", what=self.what_invalid, total=self.stale)
             return False
-        why = bad_state(s)
+        why = self.bad(s)
         if why is not None:
             self.rejected += 1
-            self.ev.emit("rejected", what="State", why=why, total=self.rejected)
+            self.ev.emit("rejected", what=self.WHAT, why=why, total=self.rejected)
             return False
         if s.session != self.plant_session:
             if self.last_seq is not None:
@@ -212,7 +237,7 @@ class _Loop:
         if self.last_seq is not None:
             if s.seq <= self.last_seq:
                 self.stale += 1
-                self.ev.emit("stale", what="State", total=self.stale)
+                self.ev.emit("stale", what=self.WHAT, total=self.stale)
                 return False
             self.dropped += s.seq - self.last_seq - 1
         self.last_seq = s.seq
@@ -282,6 +307,10 @@ class _Loop:
         written = now_ns()
         c.publish_ns = written
         c.compute_ns = written - read_ns
+        self.sent(sample, s, read_ns, written)
+
+    def sent(self, sample, s, read_ns: int, written: int) -> None:
+        """Sends the answer to ``s`` written into ``sample``, and counts it."""
         sample.assume_init().send()
         if self.notify:
             self.link.notifier.notify()
@@ -348,8 +377,8 @@ class _Loop:
             if time.monotonic() - start > self.s.peer_timeout:
                 raise PlantLost(
                     f"no plant after {self.s.peer_timeout:.1f} s: nothing publishes on "
-                    f"`{self.link.topics['state']}` (start `hil plant --run-id {self.s.run_id}` "
-                    f"with the same --iox2-prefix)"
+                    f"`{self.link.topics[self.link.inbox]}` (start `{self.PLANT_CMD} --run-id "
+                    f"{self.s.run_id}` with the same --iox2-prefix)"
                 )
             time.sleep(0.002)
         self.ev.emit("peer_found", peer="plant")
@@ -374,7 +403,7 @@ class _Loop:
                     if self.cur.flags & REQUEST:
                         if now_ns() - self.cur.publish_ns > window:
                             self.stale += 1
-                            self.ev.emit("stale", what="State (too old)", total=self.stale)
+                            self.ev.emit("stale", what=self.what_old, total=self.stale)
                         else:
                             self.late += 1
                     self.promote()
@@ -386,7 +415,7 @@ class _Loop:
                 self.answer(s, read)
             elif not young:
                 self.stale += 1
-                self.ev.emit("stale", what="State (too old)", total=self.stale)
+                self.ev.emit("stale", what=self.what_old, total=self.stale)
             how = self.done(s)
             if how:
                 return how
@@ -414,7 +443,7 @@ class _Loop:
                 self.fresh(t)
                 if t - s.publish_ns > stale_ns:
                     self.stale += 1
-                    self.ev.emit("stale", what="State (too old)", total=self.stale)
+                    self.ev.emit("stale", what=self.what_old, total=self.stale)
                 elif answered != (s.session, s.seq):
                     self.answer(s, t)
                     answered = (s.session, s.seq)
@@ -469,6 +498,17 @@ def run(controller, settings: Optional[Settings] = None, **link_options) -> dict
     installed): copy them to keep them. Returns the report (printed as JSON when
     ``settings.json``); writes the events to ``settings.events``."""
     s = settings or Settings.from_env()
+    return fly(
+        s,
+        lambda: Link(s, **link_options),
+        lambda link, events: _Loop(controller, s, link, events),
+    )
+
+
+def fly(s: Settings, open_link, make_loop) -> dict:
+    """The life of a controller process, whatever its messages: join (``open_link()``), run
+    the loop (``make_loop(link, events)``) by the sync mode, report, leave, and say how it
+    ended; a signal stops the loop."""
     events = Events(s.events)
     lp = None
     link = None
@@ -480,8 +520,8 @@ def run(controller, settings: Optional[Settings] = None, **link_options) -> dict
 
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        link = Link(s, **link_options)
-        lp = _Loop(controller, s, link, events)
+        link = open_link()
+        lp = make_loop(link, events)
         if not lp.wait_for_plant():
             ended = "signal"
         else:
@@ -504,10 +544,16 @@ def run(controller, settings: Optional[Settings] = None, **link_options) -> dict
 def main(controller, settings: Optional[Settings] = None, **link_options) -> int:
     """``run`` for a script's ``sys.exit``: 0 on success, 2 for a contract mismatch or bad
     settings (bad input), 1 when the flight failed; the error goes to stderr."""
+    return exit_code(lambda: run(controller, settings, **link_options))
+
+
+def exit_code(flight) -> int:
+    """Runs ``flight()``: 0 on success, 2 for a contract mismatch or bad settings, 1 for a lost
+    plant, the error on stderr."""
     from .contract import ContractMismatch
 
     try:
-        run(controller, settings, **link_options)
+        flight()
         return 0
     except (ContractMismatch, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)

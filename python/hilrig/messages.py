@@ -1,4 +1,6 @@
-"""The contract's two messages as ctypes mirrors, laid out byte for byte as the Rust types.
+"""The contract's messages as ctypes mirrors, laid out byte for byte as the Rust types: the
+quadrotor's State and RotorCommand, and Signals, the one message of a run whose plant is any
+model (an FMU), both ways.
 
 Each has ``type_name()``: iceoryx2 matches a Python payload with the Rust one by that name, its
 size and its alignment (``hil contract --json`` prints all three, and the tests hold these
@@ -52,6 +54,75 @@ class RotorCommand(ctypes.Structure):
         return "hil::RotorCommand/v1"
 
 
+# The most values one Signals holds (the Rust `hil_link::signals::MAX_SIGNALS`).
+MAX_SIGNALS = 48
+
+
+class Signals(ctypes.Structure):
+    """A model's outputs from the plant, or its inputs from the controller in answer
+    (``hil::Signals/v1``, 472 bytes): the header of a State, then ``count`` named values in the
+    run's order (``HIL_MODEL_OUTPUTS`` / ``HIL_MODEL_INPUTS``), ``layout`` the hash of those
+    names (``layout_hash``)."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("session", ctypes.c_uint64),
+        # An answer: the step, sim_time and identity of the Signals it answers.
+        ("step", ctypes.c_uint64),
+        ("sim_time", ctypes.c_double),
+        ("publish_ns", ctypes.c_uint64),
+        ("flags", ctypes.c_uint32),
+        ("count", ctypes.c_uint32),
+        ("layout", ctypes.c_uint64),
+        ("answer_seq", ctypes.c_uint64),
+        ("answer_session", ctypes.c_uint64),
+        ("answer_publish_ns", ctypes.c_uint64),
+        ("compute_ns", ctypes.c_uint64),
+        ("values", ctypes.c_double * MAX_SIGNALS),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "hil::Signals/v1"
+
+
+_FNV_OFFSET = 0xCBF29CE484222325
+_FNV_PRIME = 0x100000001B3
+_U64 = (1 << 64) - 1
+
+
+def fnv1a64(data: bytes, h: int = _FNV_OFFSET) -> int:
+    """FNV-1a, 64 bits (the published test vectors; `python -m doctest python/hilrig/messages.py`
+    runs these checks):
+
+    >>> hex(fnv1a64(b""))
+    '0xcbf29ce484222325'
+    >>> hex(fnv1a64(b"a"))
+    '0xaf63dc4c8601ec8c'
+    >>> hex(fnv1a64(b"foobar"))
+    '0x85944171f73967e8'
+    """
+    for b in data:
+        h = ((h ^ b) * _FNV_PRIME) & _U64
+    return h
+
+
+def layout_hash(outputs, inputs) -> int:
+    """The ``layout`` of a run's Signals: FNV-1a 64 of ``",".join(outputs) + ";" +
+    ",".join(inputs)`` in UTF-8 (the Rust ``hil_link::signals::layout_hash``):
+
+    >>> layout_hash(["theta", "omega"], ["u"]) == fnv1a64(b"theta,omega;u")
+    True
+    >>> hex(layout_hash(["theta", "omega"], ["u"]))
+    '0xb4d703729940cec4'
+    >>> layout_hash([], []) == fnv1a64(b";")
+    True
+    >>> layout_hash(["theta", "omega"], ["u"]) != layout_hash(["omega", "theta"], ["u"])
+    True
+    """
+    return fnv1a64((",".join(outputs) + ";" + ",".join(inputs)).encode("utf-8"))
+
+
 REQUEST = 1 << 0
 END_OF_RUN = 1 << 1
 FAILSAFE = 1 << 2
@@ -96,3 +167,4 @@ def layout(t) -> dict:
         "align": ctypes.alignment(t),
         "fields": fields,
     }
+
