@@ -37,6 +37,9 @@ if ((${#tests[@]} == 0)); then
         bridge::a_bridge_waiting_for_its_controller_reads_its_wire_and_counts_what_came
         bridge::a_paused_vehicle_makes_the_state_invalid_and_the_motors_off_and_a_resumed_one_flies_on
         clean::clean_during_a_live_run_removes_nothing_of_it_and_the_run_flies_on
+        fmu::pythonfmu_pendulums_fly_free_under_rust_and_python_controllers
+        fmu::a_c_controller_holds_the_pendulum_in_lockstep_and_free_reading_its_signals_by_name
+        fmu::a_controller_fmu_flies_a_model_fmu_its_signals_wired_by_name
         faults_stall_rogue::a_stopped_plant_is_reported_lost_then_back_and_its_loop_skips_the_stall_without_a_burst
         betaflight::disarming_stops_the_motors_and_the_body_falls_to_the_ground
         betaflight::a_right_roll_stick_rolls_the_body_right_and_moves_it_right
@@ -45,6 +48,8 @@ if ((${#tests[@]} == 0)); then
         two_hosts::with_zenoh::a_restarted_controller_is_found_again_over_zenoh
         late_and_lost::
         own_controllers::every_pairing_of_waits_is_woken_by_its_peer_not_left_to_the_fallback
+        faults::a_killed_plant_leaves_a_whole_log_without_a_gap_up_to_its_death
+        faults_stall_rogue::in_a_free_rig_rogue_samples_published_too_long_ago_are_refused_as_stale
     )
 fi
 

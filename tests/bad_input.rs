@@ -723,21 +723,36 @@ fn every_config_key_with_a_wrong_type_an_out_of_range_value_or_an_unknown_name_i
 /// [`base_args`].
 const EXEMPT_SUBCOMMANDS: [(&str, &str); 1] = [("help", "clap's own: prints help")];
 
-/// The subcommands in `hil --help`.
+/// The subcommands in `hil --help`, a group's as `group sub` (`fmu export`).
 fn subcommands() -> Vec<String> {
-    let o = Command::new(HIL).arg("--help").output().unwrap();
-    assert!(o.status.success());
-    let text = String::from_utf8(o.stdout).unwrap();
-    let list = text
-        .split("Commands:")
-        .nth(1)
-        .expect("hil --help lists its commands");
-    list.lines()
-        .skip(1)
-        .take_while(|l| l.starts_with("  "))
-        .filter_map(|l| l.split_whitespace().next())
-        .map(String::from)
-        .collect()
+    let listed = |args: &[&str]| -> Option<Vec<String>> {
+        let o = Command::new(HIL).args(args).arg("--help").output().unwrap();
+        assert!(o.status.success(), "hil {args:?} --help");
+        let text = String::from_utf8(o.stdout).unwrap();
+        let list = text.split("Commands:").nth(1)?;
+        Some(
+            list.lines()
+                .skip(1)
+                .take_while(|l| l.starts_with("  "))
+                .filter_map(|l| l.split_whitespace().next())
+                .map(String::from)
+                .collect(),
+        )
+    };
+    let mut subs = Vec::new();
+    for top in listed(&[]).expect("hil --help lists its commands") {
+        let inner = if top == "help" { None } else { listed(&[&top]) };
+        match inner {
+            Some(inner) => subs.extend(
+                inner
+                    .into_iter()
+                    .filter(|s| s != "help")
+                    .map(|s| format!("{top} {s}")),
+            ),
+            None => subs.push(top),
+        }
+    }
+    subs
 }
 
 /// What an option takes: the test gives it everything else.
@@ -778,6 +793,8 @@ enum Kind {
     ZenohEndpoint,
     /// A file we read.
     InputFile,
+    /// `NAME=VALUE`, the value a finite number.
+    Param,
     /// `paper`, `paper-step` or a waypoint file.
     Reference,
     /// `hover:ALT` or a stick script.
@@ -837,7 +854,24 @@ fn kind_of(name: &str, placeholder: &str) -> Option<Kind> {
         ("--cmd-timeout" | "--state-timeout", "DURATION") => HumanDuration,
         ("--link", "URL") => Link,
         ("--zenoh-listen" | "--zenoh-connect", "ENDPOINT") => ZenohEndpoint,
-        ("--config", "FILE.toml") => InputFile,
+        ("--config", "FILE.toml") | ("--fmu", "MODEL.fmu") | ("--library", "FILE.so") => InputFile,
+        ("--out", "FILE.fmu") => OutputFile,
+        ("--fmi-interface", "FMI_INTERFACE")
+        | ("--fmi-version", "FMI_VERSION")
+        | ("--controller", "CONTROLLER") => Enum,
+        ("--param", "NAME=VALUE") => Param,
+        ("--inputs" | "--outputs", "NAME,...") => {
+            Exempt("the FMU's variables by name: checked against the FMU (tests/fmu.rs)")
+        }
+        ("--model-outputs" | "--model-inputs", "NAME,...") => Exempt(
+            "a model's signal names, used with --fmu: checked against the controller FMU (tests/fmu.rs)",
+        ),
+        ("--controller-fmu", "CONTROLLER.fmu") => {
+            Exempt("needs --fmu: checked with two FMUs (tests/fmu.rs)")
+        }
+        ("--fmu-preload", "LIB.so") | ("--input-csv", "FILE.csv") => {
+            Exempt("needs --fmu: checked with an FMU (tests/fmu.rs)")
+        }
         ("--reference", "paper|paper-step|FILE.csv") => Reference,
         ("--pilot", "FILE.csv|hover:ALT") => Pilot,
         ("--events", "FILE.jsonl") => OutputFile,
@@ -1041,6 +1075,10 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
                 "udp/a b:7447",
             ],
         ),
+        Kind::Param => v(
+            "option: wrong type",
+            &["l", "=1", "l=abc", "l=NaN", "l=", ""],
+        ),
         Kind::InputFile => vec![
             p("option: no such path", fx.missing("c.toml")),
             p("option: no such path", fx.path("absent.toml")),
@@ -1199,7 +1237,11 @@ fn bad_values(kind: Kind, fx: &Fixture) -> Vec<(&'static str, String, Option<Str
 
 /// (name, value placeholder) of every option in `hil SUB --help`.
 fn options_of(sub: &str) -> Vec<(String, Option<String>)> {
-    let o = Command::new(HIL).args([sub, "--help"]).output().unwrap();
+    let o = Command::new(HIL)
+        .args(sub.split_whitespace())
+        .arg("--help")
+        .output()
+        .unwrap();
     assert!(o.status.success(), "hil {sub} --help");
     let text = String::from_utf8(o.stdout).unwrap();
     let mut out = Vec::new();
@@ -1263,6 +1305,10 @@ fn base_args(sub: &str, fx: &Fixture) -> Option<Base> {
             vec![("--laws", s("lqr")), ("--duration", s("0.01"))],
         ),
         "clean" => (vec![], vec![("--json", String::new())]),
+        "fmu export" => (
+            vec![],
+            vec![("--out", fx.path("q.fmu")), ("--library", fx.file())],
+        ),
         "contract" => (vec![], vec![("--json", String::new())]),
         "bridge" => (vec![], {
             let mut v = peer();
@@ -1309,7 +1355,7 @@ fn invocation(
 ) -> (Vec<String>, Option<Domain>) {
     let (positional, base) = base_args(sub, fx).expect("a subcommand with base arguments");
     let has = |n: &str| options.iter().any(|(o, _)| o == n);
-    let mut args = vec![sub.to_owned()];
+    let mut args: Vec<String> = sub.split_whitespace().map(String::from).collect();
     args.extend(positional);
     for (name, value) in base {
         if Some(name) == testing {

@@ -1150,17 +1150,23 @@ fn in_a_free_rig_rogue_samples_published_too_long_ago_are_refused_as_stale() {
     println!("plant: {p}\ncontroller: {c}");
     assert_eq!(p["ended"], "completed", "{plant_log}");
 
-    // Each one was read and counted stale (so were any genuine samples the load made late).
+    // Each one read was counted stale (so were any genuine samples the load made late). A
+    // controller behind its inbox under load loses its oldest samples, counted as dropped (seen:
+    // 2, a rogue State among them): a dropped rogue State is never read, so it is not counted.
+    let dropped = u(c, "dropped_samples");
     assert!(u(p, "stale_commands") >= sent, "{p}");
-    assert!(u(c, "stale_states") >= sent, "{c}");
+    assert!(u(c, "stale_states") >= sent.saturating_sub(dropped), "{c}");
     assert_eq!(u(p, "rejected_samples"), 0);
     assert_eq!(u(c, "rejected_samples"), 0);
-    // The controller took each State for a restarted plant (two switches: to it and back) and
-    // never answered one: an answer would have come back to the plant as another plant's.
-    assert_eq!(
-        ctl_log.count("peer_restarted") as u64,
-        2 * sent,
-        "{ctl_log}"
+    // The controller took each State it read for a restarted plant (two switches: to it and
+    // back) and never answered one: an answer would have come back to the plant as another
+    // plant's.
+    let restarts = ctl_log.count("peer_restarted") as u64;
+    assert!(
+        restarts.is_multiple_of(2)
+            && restarts <= 2 * sent
+            && restarts >= 2 * sent.saturating_sub(dropped),
+        "{restarts} restarts for {sent} rogue States, {dropped} samples dropped: {ctl_log}"
     );
     assert!(
         !plant_log.events.iter().any(|e| matches!(&e.kind,
