@@ -32,7 +32,7 @@ use hil_node::peer::{PeerBook, PeerWait, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
 use hil_node::silence::Silence;
 use hil_node::status::StatusTimer;
-use hil_record::events::{EventSink, LoopEvent, Status};
+use hil_record::events::{EventSink, LoopEvent};
 use thiserror::Error;
 
 use crate::node::ControllerReport;
@@ -333,20 +333,15 @@ impl<C: ModelController, L: Link<Signals, Signals>> Loop<'_, C, L> {
             return;
         }
         self.peer.tell_frames(&self.link, &mut self.events);
-        self.events.emit(LoopEvent::Status(Status {
-            sim_time: self.last_sim_time,
-            steps: self.seq,
+        let status = self.watch.status(
+            &self.peer,
+            &self.link,
+            self.last_sim_time,
+            self.seq,
             overruns,
-            late: self.watch.samples.late(),
-            longest_gap_ns: self.watch.samples.longest_gap(now),
-            stale: self.peer.stale(),
-            rejected: self.peer.rejected(&self.link),
-            failsafe: self.watch.lost(),
-            failsafe_entries: self.watch.lost_count(),
-            commands_applied: 0,
-            position_error_m: None,
-            z_m: None,
-        }));
+            now,
+        );
+        self.events.emit(LoopEvent::Status(status));
     }
 
     fn done(&self, s: &Signals) -> Option<&'static str> {

@@ -25,7 +25,7 @@ use hil_loop::rt::{self};
 use hil_loop::shutdown::Shutdown;
 use hil_loop::sync::SyncMode;
 use hil_loop::timing::Timing;
-use hil_record::events::{EventSink, LoopEvent, Status};
+use hil_record::events::{EventSink, LoopEvent};
 use hil_record::flight_channels::StepFigures;
 use hil_record::log_writer::RowSink;
 use hil_record::report::ProcessFigures;
@@ -381,20 +381,15 @@ impl<C: Controller, L: Link<RotorCommand, StateMsg>> Loop<'_, C, L> {
         }
         // Frames the link refused since the last look (garbage on the key expression): one event.
         self.peer.tell_frames(&self.link, &mut self.events);
-        self.events.emit(LoopEvent::Status(Status {
-            sim_time: self.last_sim_time,
-            steps: self.seq,
+        let status = self.watch.status(
+            &self.peer,
+            &self.link,
+            self.last_sim_time,
+            self.seq,
             overruns,
-            late: self.watch.samples.late(),
-            longest_gap_ns: self.watch.samples.longest_gap(now),
-            stale: self.peer.stale(),
-            rejected: self.peer.rejected(&self.link),
-            failsafe: self.watch.lost(),
-            failsafe_entries: self.watch.lost_count(),
-            commands_applied: 0,
-            position_error_m: None,
-            z_m: None,
-        }));
+            now,
+        );
+        self.events.emit(LoopEvent::Status(status));
     }
 
     /// A State that is not answered because it is older than `state_timeout`.

@@ -36,6 +36,7 @@ use hil_node::options::NodeOptions;
 use hil_node::peer::{PeerBook, PeerWait, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
+use hil_node::step_flags::step_flags;
 use hil_record::events::{EventSink, LoopEvent, Status};
 use hil_record::log_writer::LogOptions;
 use hil_record::report::ProcessFigures;
@@ -439,18 +440,12 @@ impl<M: Model, L: Link<Signals, Signals>> Loop<'_, M, L> {
 
     #[inline]
     fn flags(&self, extra: u32) -> u32 {
-        let k = self.model.steps();
-        let mut f = extra;
-        if k.is_multiple_of(self.opts.timing.ratio) {
-            f |= flags::REQUEST;
-        }
-        if k >= self.opts.timing.steps {
-            f |= flags::END_OF_RUN;
-        }
-        if self.opts.node.sync == SyncMode::Lockstep {
-            f |= flags::LOCKSTEP;
-        }
-        f
+        step_flags(
+            &self.opts.timing,
+            self.opts.node.sync,
+            self.model.steps(),
+            extra,
+        )
     }
 
     #[inline]

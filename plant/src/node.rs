@@ -42,6 +42,7 @@ use hil_node::options::NodeOptions;
 use hil_node::peer::{PeerBook, PeerWait, Seen, wait_for_peer};
 use hil_node::recorder::Recorder;
 use hil_node::status::StatusTimer;
+use hil_node::step_flags::step_flags;
 
 use crate::body::{self, BodyOptions};
 use crate::plant::{Plant, PlantError};
@@ -417,18 +418,12 @@ impl<L: Link<StateMsg, RotorCommand>> Loop<'_, L> {
     /// The flags of the State of the current step, with `extra`.
     #[inline]
     fn state_flags(&self, extra: u32) -> u32 {
-        let k = self.plant.steps();
-        let mut f = extra;
-        if k.is_multiple_of(self.opts.body.timing.ratio) {
-            f |= flags::REQUEST;
-        }
-        if k >= self.opts.body.timing.steps {
-            f |= flags::END_OF_RUN;
-        }
-        if self.opts.node.sync == SyncMode::Lockstep {
-            f |= flags::LOCKSTEP;
-        }
-        f
+        step_flags(
+            &self.opts.body.timing,
+            self.opts.node.sync,
+            self.plant.steps(),
+            extra,
+        )
     }
 
     /// `FAILSAFE` while the plant is in failsafe.

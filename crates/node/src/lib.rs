@@ -5,8 +5,9 @@
 //! ([`connect`]), start the record of the flight ([`recorder`]), wait for the peer
 //! ([`peer::wait_for_peer`]), ask for real time, then tick (paced by `hil_loop::pacer`, or driven
 //! by the peer in lockstep): receive, admit what the peer sent ([`peer::PeerBook`]: its
-//! session, replays, gaps), step, publish, watch the peer's silence (`hil_loop::freshness`),
-//! say how it goes every 100 ms ([`status::StatusTimer`]), and at the end measure the loop
+//! session, replays, gaps), step, publish (a plant's flags: [`step_flags`]), watch the peer's
+//! silence ([`silence`], [`failsafe`]), say how it goes every 100 ms ([`status::StatusTimer`];
+//! a controller's figures: [`silence::Silence::status`]), and at the end measure the loop
 //! the same way for every node ([`figures`]) and close the record. Each node supplies only what
 //! differs: what it steps, what it publishes, what it admits. What every node is run with is
 //! one [`options::NodeOptions`].
@@ -34,3 +35,4 @@ pub mod peer;
 pub mod recorder;
 pub mod silence;
 pub mod status;
+pub mod step_flags;

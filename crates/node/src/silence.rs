@@ -22,8 +22,11 @@
 //! assert_eq!(logger.finish().get("peer_back"), Some(&1));
 //! ```
 
+use hil_link::link::Link;
 use hil_loop::freshness::Freshness;
-use hil_record::events::{EventSink, LoopEvent};
+use hil_record::events::{EventSink, LoopEvent, Status};
+
+use crate::peer::PeerBook;
 
 /// The plant has been silent past the peer timeout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -105,5 +108,34 @@ impl Silence {
     /// How often it was lost.
     pub fn lost_count(&self) -> u64 {
         self.lost_count
+    }
+
+    /// A controller's status at `now`: its `steps` (answers sent) up to `sim_time`, what this
+    /// watch saw of the plant and what `peer` and `link` refused. A controller moves no body:
+    /// no commands applied, no position.
+    #[inline]
+    pub fn status<Out, In>(
+        &self,
+        peer: &PeerBook,
+        link: &impl Link<Out, In>,
+        sim_time: f64,
+        steps: u64,
+        overruns: u64,
+        now: u64,
+    ) -> Status {
+        Status {
+            sim_time,
+            steps,
+            overruns,
+            late: self.samples.late(),
+            longest_gap_ns: self.samples.longest_gap(now),
+            stale: peer.stale(),
+            rejected: peer.rejected(link),
+            failsafe: self.lost,
+            failsafe_entries: self.lost_count,
+            commands_applied: 0,
+            position_error_m: None,
+            z_m: None,
+        }
     }
 }
