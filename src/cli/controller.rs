@@ -171,20 +171,12 @@ where
     C: Controller,
     F: FnOnce(&Course) -> anyhow::Result<C>,
 {
-    let command = UserControllerCli::command()
-        .name(program)
-        .bin_name(program)
-        .version(None::<&str>)
-        .about(format!(
+    let cli: UserControllerCli = user_cli(
+        program,
+        format!(
             "{program}: a controller process of the hil rig, with the options of `hil controller`"
-        ));
-    let cli = match command
-        .try_get_matches()
-        .and_then(|m| UserControllerCli::from_arg_matches(&m))
-    {
-        Ok(cli) => cli,
-        Err(e) => e.exit(),
-    };
+        ),
+    );
     super::logging::init_logging();
     let args = cli.process;
     let outcome = super::process::run("controller", &args.events.clone(), || {
@@ -195,5 +187,25 @@ where
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => failure.report(),
+    }
+}
+
+/// The command line of a user's controller program (`controller_main`, `model_controller_main`):
+/// `T`'s options under the program's own name and `about`; a bad one exits 2 with clap's message.
+pub(super) fn user_cli<T: CommandFactory + FromArgMatches>(
+    program: &'static str,
+    about: String,
+) -> T {
+    let command = T::command()
+        .name(program)
+        .bin_name(program)
+        .version(None::<&str>)
+        .about(about);
+    match command
+        .try_get_matches()
+        .and_then(|m| T::from_arg_matches(&m))
+    {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
     }
 }

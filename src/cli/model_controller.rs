@@ -4,14 +4,14 @@
 use std::process::ExitCode;
 
 use anyhow::anyhow;
-use clap::{CommandFactory, FromArgMatches, Parser};
+use clap::Parser;
 use hil_controller::ModelController;
 use hil_controller::model_node::{self, ModelControllerOptions};
 use hil_controller::node::default_state_timeout;
 use hil_link::signals::SignalNames;
 use hil_loop::shutdown::Shutdown;
 
-use super::controller::ControllerProcessArgs;
+use super::controller::{ControllerProcessArgs, user_cli};
 use super::failure::{Failure, input, runtime};
 use super::fmu_args::ModelNamesArgs;
 use super::report::{controller_json, loop_table};
@@ -90,20 +90,12 @@ where
     C: ModelController,
     F: FnOnce(&Course, &SignalNames) -> anyhow::Result<C>,
 {
-    let command = UserModelControllerCli::command()
-        .name(program)
-        .bin_name(program)
-        .version(None::<&str>)
-        .about(format!(
+    let cli: UserModelControllerCli = user_cli(
+        program,
+        format!(
             "{program}: a controller of a model (docs/fmu.md), with the options of `hil controller`"
-        ));
-    let cli = match command
-        .try_get_matches()
-        .and_then(|m| UserModelControllerCli::from_arg_matches(&m))
-    {
-        Ok(cli) => cli,
-        Err(e) => e.exit(),
-    };
+        ),
+    );
     super::logging::init_logging();
     let args = cli.process;
     let outcome = super::process::run("controller", &args.events.clone(), || {
